@@ -1,0 +1,278 @@
+"""Acclaim AMC motion reader and writer.
+
+A :class:`Motion` keeps the AMC values exactly as the file had them (angles in
+the file's unit, translation in ASF length units), one column per channel in
+the skeleton's channel layout, so a clip written back reads identically.
+
+Reading has two paths with one result: a compiled scan for the common case
+(every frame lists the same bones in the same order, as CMU files do), checked
+for structure with array operations, and a plain line-by-line parser that takes
+any bone order and finds the exact line of any error. Whenever the fast path
+sees anything unusual it hands over to the plain one.
+"""
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import AmcError
+from ..skeleton import Skeleton
+from ._text import decode_text, first_control_byte, read_bytes
+
+_HEADER_FLAGS = {":fully-specified", ":degrees", ":radians"}
+
+
+def channel_layout(skeleton: Skeleton) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """The AMC channels of a skeleton: (bone, dofs) for every bone with dofs,
+    in skeleton order, root first."""
+    return tuple((name, skeleton.dof_of(name)) for name in skeleton.names
+                 if skeleton.dof_of(name))
+
+
+@dataclass
+class Motion:
+    """AMC values. values: (N, C) float64, columns in ``layout`` order;
+    ``angle_unit`` is "deg" or "rad" as the file said; ``first_frame`` is the
+    number of the first frame; ``asf_path`` is the header's ``#!OML:ASF`` path."""
+
+    values: np.ndarray
+    layout: tuple
+    angle_unit: str = "deg"
+    first_frame: int = 1
+    asf_path: str | None = None
+    comments: list[str] = field(default_factory=list)
+
+    @property
+    def frames(self) -> int:
+        return self.values.shape[0]
+
+    def columns(self) -> dict[str, slice]:
+        out, col = {}, 0
+        for name, dofs in self.layout:
+            out[name] = slice(col, col + len(dofs))
+            col += len(dofs)
+        return out
+
+
+def read_amc(path, skeleton: Skeleton) -> Motion:
+    """Read an AMC file against its skeleton; :class:`AmcError` names file and line."""
+    path = os.fspath(path)
+    return parse_amc(read_bytes(path, "AMC", AmcError), skeleton, path=path)
+
+
+def parse_amc(data: bytes | str, skeleton: Skeleton, path: str = "<amc>") -> Motion:
+    """Parse AMC bytes (or text). ``path`` is only used in error messages."""
+    if isinstance(data, str):
+        data = data.encode("utf-8")
+    bad = first_control_byte(data)
+    if bad is not None:
+        decode_text(data, path, "AMC", AmcError)  # raises with the line
+    header, body_offset, body_line = _parse_header(data, path)
+    layout = channel_layout(skeleton)
+    motion = _fast_body(data, body_offset, body_line, layout, path)
+    if motion is None:
+        text = decode_text(data[body_offset:], path, "AMC", AmcError)
+        motion = _plain_body(text, body_line, layout, skeleton, path)
+    values, first = motion
+    return Motion(values=values, layout=layout, angle_unit=header["angle"],
+                  first_frame=first, asf_path=header["asf"], comments=header["comments"])
+
+
+def _parse_header(data: bytes, path: str):
+    header = {"angle": "deg", "asf": None, "comments": []}
+    offset, line = 0, 0
+    n = len(data)
+    while offset < n:
+        end = data.find(b"\n", offset)
+        end = n if end < 0 else end
+        raw = data[offset:end].strip()
+        if raw and not raw.startswith((b"#", b":")):
+            break
+        text = raw.decode("utf-8", "replace")
+        if text.startswith("#"):
+            if text.upper().startswith("#!OML:ASF"):
+                header["asf"] = text[len("#!OML:ASF"):].strip() or None
+            else:
+                header["comments"].append(text)
+        elif text:
+            flag = text.split()[0].lower()
+            if flag not in _HEADER_FLAGS:
+                raise AmcError(f"unknown header keyword {text.split()[0][:40]!r}",
+                               file=path, line=line + 1)
+            if flag == ":radians":
+                header["angle"] = "rad"
+            elif flag == ":degrees":
+                header["angle"] = "deg"
+        offset, line = end + 1, line + 1
+    if offset >= n:
+        what = "empty file" if not data.strip() else "no frames"
+        raise AmcError(f"{what}: not an AMC motion", file=path, line=max(line, 1))
+    return header, offset, line
+
+
+# ---- the fast path ---------------------------------------------------------
+def _fast_body(data: bytes, offset: int, first_line: int, layout, path):
+    from ._amc_scan import _POW10, names_repeat, scan_amc_body
+
+    buf = np.frombuffer(data, dtype=np.uint8, offset=offset)
+    (line_no, name_start, name_end, n_values, first_value, values, value_at,
+     n_lines) = scan_amc_body(buf, _POW10)
+    line_no, name_start, name_end = line_no[:n_lines], name_start[:n_lines], name_end[:n_lines]
+    n_values, first_value = n_values[:n_lines], first_value[:n_lines]
+    per_frame = len(layout) + 1
+    if n_lines == 0 or n_lines % per_frame:
+        return None
+    n_frames = n_lines // per_frame
+    is_frame = name_start < 0
+    pattern = np.zeros(per_frame, bool)
+    pattern[0] = True
+    if not np.array_equal(is_frame, np.tile(pattern, n_frames)):
+        return None
+    # Template order: the first frame's bone order, which need not be the layout's.
+    first_names = [bytes(buf[name_start[k]:name_end[k]]).decode("ascii", "replace")
+                   for k in range(1, per_frame)]
+    dofs = dict(layout)
+    if sorted(first_names) != sorted(dofs):
+        return None
+    slow = np.flatnonzero(np.isnan(values))
+    for index in slow[:1000]:  # long mantissas, huge exponents, nan, junk
+        start = int(value_at[index])
+        token = bytes(buf[start:start + 400]).split(None, 1)[0]
+        try:
+            values[index] = float(token)
+        except ValueError:
+            return None
+    if len(slow) > 1000 or not np.isfinite(values).all():
+        return None
+    expected_counts = np.array([1] + [len(dofs[n]) for n in first_names])
+    if not np.array_equal(n_values, np.tile(expected_counts, n_frames)):
+        return None
+    if not names_repeat(buf, name_start, name_end, per_frame, n_frames):
+        return None
+    frame_numbers = values[first_value[is_frame]]
+    first = frame_numbers[0]
+    if first != int(first) or not np.array_equal(
+            frame_numbers, first + np.arange(n_frames, dtype=np.float64)):
+        return None
+    value_index = first_value[~is_frame].reshape(n_frames, per_frame - 1)
+    counts = expected_counts[1:]
+    # columns of the layout, gathered from the file's per-frame order
+    position = {name: k for k, name in enumerate(first_names)}
+    gather = []
+    for name, bone_dofs in layout:
+        k = position[name]
+        gather.append(value_index[:, k][:, None] + np.arange(counts[k]))
+    out = values[np.concatenate(gather, axis=1)]
+    return out, int(first)
+
+
+# ---- the plain path ----------------------------------------------------------
+def _plain_body(text: str, first_line: int, layout, skeleton: Skeleton, path: str):
+    dofs = dict(layout)
+    order = [name for name, _ in layout]
+    frames: list[dict[str, list[float]]] = []
+    frame_lines: list[int] = []
+    first_number = None
+    current: dict[str, list[float]] | None = None
+
+    def close_frame(at_line: int, truncated: bool):
+        missing = [n for n in order if n not in current]
+        if missing:
+            what = "truncated: the last frame" if truncated else f"frame {first_number + len(frames) - 1}"
+            raise AmcError(f"{what} lacks bone{'s' if len(missing) > 1 else ''} "
+                           f"{', '.join(missing[:6])}", file=path, line=at_line)
+
+    line_no = first_line
+    for line_no, raw in enumerate(text.splitlines(), start=first_line + 1):
+        tokens = raw.split()
+        if not tokens:
+            continue
+        head = tokens[0]
+        if head[0].isdigit() or (head[0] in "+-" and head[1:2].isdigit()):
+            if len(tokens) != 1:
+                raise AmcError(f"a frame line holds one frame number, got {raw.strip()[:60]!r}",
+                               file=path, line=line_no)
+            try:
+                number = int(head)
+            except ValueError:
+                raise AmcError(f"frame number {head[:40]!r} is not an integer",
+                               file=path, line=line_no) from None
+            if current is not None:
+                close_frame(line_no - 1, truncated=False)
+            expected = number if first_number is None else first_number + len(frames)
+            if number != expected:
+                raise AmcError(f"frame number {number} out of sequence (expected {expected})",
+                               file=path, line=line_no)
+            if first_number is None:
+                first_number = number
+            current = {}
+            frames.append(current)
+            frame_lines.append(line_no)
+            continue
+        if current is None:
+            raise AmcError(f"bone line before the first frame number: {raw.strip()[:60]!r}",
+                           file=path, line=line_no)
+        name = head
+        if name not in dofs:
+            if name in skeleton.index:
+                raise AmcError(f"bone {name!r} has no degrees of freedom in the ASF",
+                               file=path, line=line_no)
+            raise AmcError(f"bone {name[:40]!r} is not in the skeleton ASF",
+                           file=path, line=line_no)
+        if name in current:
+            raise AmcError(f"bone {name!r} appears twice in one frame", file=path, line=line_no)
+        want = len(dofs[name])
+        if len(tokens) - 1 != want:
+            raise AmcError(f"bone {name!r} needs {want} value{'s' * (want != 1)}, "
+                           f"got {len(tokens) - 1}", file=path, line=line_no)
+        row = []
+        for token in tokens[1:]:
+            try:
+                value = float(token)
+            except ValueError:
+                raise AmcError(f"bone {name!r}: {token[:40]!r} is not a number",
+                               file=path, line=line_no) from None
+            if not math.isfinite(value):
+                raise AmcError(f"bone {name!r}: {token[:40]!r} is not a finite number",
+                               file=path, line=line_no)
+            row.append(value)
+        current[name] = row
+    if not frames:
+        raise AmcError("no frames: not an AMC motion", file=path, line=line_no)
+    close_frame(line_no, truncated=True)
+    values = np.array([[v for name in order for v in frame[name]] for frame in frames],
+                      dtype=np.float64)
+    return values.reshape(len(frames), -1), first_number
+
+
+# ---- writing -----------------------------------------------------------------
+def format_amc(motion: Motion, asf_path: str | None = None) -> str:
+    """AMC text for a motion; ``repr`` of each float, so reading it back is exact."""
+    out = [f"#!OML:ASF {asf_path or motion.asf_path or 'unknown.asf'}",
+           ":FULLY-SPECIFIED", ":RADIANS" if motion.angle_unit == "rad" else ":DEGREES"]
+    columns = motion.columns()
+    names = [name for name, _ in motion.layout]
+    rows = motion.values.tolist()
+    for f, row in enumerate(rows):
+        out.append(str(motion.first_frame + f))
+        for name in names:
+            s = columns[name]
+            out.append(name + " " + " ".join(repr(v) for v in row[s]))
+    return "\n".join(out) + "\n"
+
+
+def write_amc(path, motion: Motion, asf_path: str | None = None) -> None:
+    """Write an AMC file atomically (temporary name, then rename)."""
+    path = os.fspath(path)
+    tmp = f"{path}.tmp-{os.getpid()}"
+    try:
+        with open(tmp, "w", newline="\n") as fh:
+            fh.write(format_amc(motion, asf_path))
+        os.replace(tmp, path)
+    except OSError as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise AmcError(f"cannot write AMC file: {exc.strerror}", file=path) from None

@@ -1,0 +1,1 @@
+"""The bmsdb command line (installed as the ``bmsdb_cli`` package)."""
