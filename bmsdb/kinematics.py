@@ -37,7 +37,7 @@ def local_quaternions(skeleton: Skeleton, values: np.ndarray, layout,
     n = values.shape[0]
     scale = np.pi / 180.0 if angle_unit == "deg" else 1.0
     # Bones whose dofs are a subsequence of rx, ry, rz (all CMU bones) share one
-    # vectorised Rz·Ry·Rx; a missing dof is a zero angle, i.e. the identity.
+    # compiled Rz·Ry·Rx; a missing dof is a zero angle, i.e. the identity.
     xyz_cols, xyz_bones, other = [], [], []
     for name, dofs, col in _columns(layout):
         rot = [(k, d) for k, d in enumerate(dofs) if d in ROTATION_DOFS]
@@ -53,40 +53,24 @@ def local_quaternions(skeleton: Skeleton, values: np.ndarray, layout,
         else:
             other.append((skeleton.index[name], [col + k for k, _ in rot],
                           "".join(d[1] for _, d in rot)))
-    m = np.zeros((n, len(skeleton.names), 4))
-    m[..., 0] = 1.0
+    out = np.zeros((n, len(skeleton.names), 4))
+    out[..., 0] = 1.0
     if xyz_bones:
-        cols = np.array(xyz_cols)
-        used = np.unique(cols[cols >= 0])
-        # trig only of channels that exist; the missing ones are cos 1, sin 0
-        half = 0.5 * scale * values[:, used]
-        cos_used, sin_used = np.cos(half), np.sin(half)
-        where = np.searchsorted(used, np.maximum(cols, 0))
-        present = cols >= 0
-
-        def component(table, default, axis):
-            out = table[:, where[:, axis]]
-            out[:, ~present[:, axis]] = default
-            return out
-
-        cx, sx = component(cos_used, 1.0, 0), component(sin_used, 0.0, 0)
-        cy, sy = component(cos_used, 1.0, 1), component(sin_used, 0.0, 1)
-        cz, sz = component(cos_used, 1.0, 2), component(sin_used, 0.0, 2)
-        a0, a1, a2, a3 = cy * cx, cy * sx, cx * sy, -sx * sy   # qy·qx
-        m[:, xyz_bones, 0] = cz * a0 - sz * a3
-        m[:, xyz_bones, 1] = cz * a1 - sz * a2
-        m[:, xyz_bones, 2] = cz * a2 + sz * a1
-        m[:, xyz_bones, 3] = cz * a3 + sz * a0
-    for b, cols, order in other:
-        m[:, b] = euler_to_quaternion(values[:, cols] * scale, order)
-    out = np.empty_like(m)
-    out[..., 0] = m[..., 0]
-    c = skeleton.axis_matrices
-    for i in range(3):  # (w, C·v); nine broadcasts beat einsum's generic loop here
-        out[..., 1 + i] = c[:, i, 0] * m[..., 1] + c[:, i, 1] * m[..., 2] + c[:, i, 2] * m[..., 3]
-    # w = cos(θ/2) of angles within ±360° can be negative: pick w >= 0
-    negative = out[..., 0] < 0
-    out[negative] *= -1.0
+        from ._quat_kernel import compose_xyz
+        compose_xyz(np.ascontiguousarray(values), np.array(xyz_cols, dtype=np.int64),
+                    np.array(xyz_bones, dtype=np.int64), skeleton.axis_matrices, scale, out)
+    if other:
+        m = np.zeros((n, len(other), 4))
+        for j, (b, cols, order) in enumerate(other):
+            m[:, j] = euler_to_quaternion(values[:, cols] * scale, order)
+        idx = [b for b, _, _ in other]
+        c = skeleton.axis_matrices[idx]
+        out[:, idx, 0] = m[..., 0]
+        for i in range(3):  # conjugating by C is (w, C·v)
+            out[:, idx, 1 + i] = (c[:, i, 0] * m[..., 1] + c[:, i, 1] * m[..., 2]
+                                  + c[:, i, 2] * m[..., 3])
+        negative = out[..., 0] < 0
+        out[negative] *= -1.0
     return out
 
 
