@@ -1,0 +1,136 @@
+"""Motif detection on real clips: each family found where it was planted,
+negatives clean, the right roles under mirroring and time reversal."""
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+import bmsdb
+from bmsdb.errors import ParameterError
+from bmsdb.motifs import (DESCRIPTOR_SIZE, MOTIFS, MotifParams, analyse_clip, detect_motifs,
+                          segment)
+from conftest import FIXTURES, ROOT, SHARED_CMU
+
+sys.path.insert(0, str(ROOT / "bench"))
+from motif_truth import jumping_jack_bouts, phrase_items  # noqa: E402
+
+
+def iou(a, b):
+    inter = max(0, min(a[1], b[1]) - max(a[0], b[0]))
+    return inter / (max(a[1], b[1]) - min(a[0], b[0]))
+
+
+@pytest.fixture(scope="module")
+def salsa():
+    return bmsdb.read_clip(FIXTURES / "60_10.amc", meta=FIXTURES / "cmu-mocap-index.tsv")
+
+
+@pytest.fixture(scope="module")
+def planted(salsa):
+    """Composed items from the salsa fixture, each with its exact truth."""
+    items = phrase_items(salsa, "p", np.random.default_rng(0))
+    assert len(items) >= 9, "the salsa fixture yields screened phrases"
+    return {name.split("_")[-1]: (clip, truth) for name, clip, truth, _ in items}
+
+
+def found_extents(result, motif):
+    return [f.extent for f in result.findings if f.motif == motif]
+
+
+@pytest.mark.parametrize("kind", ["mirror", "reverse", "mirrev", "repeat", "hold", "state", "rstate"])
+def test_each_planted_family_is_found(planted, kind, tmp_path):
+    clip, truth = planted[kind]
+    # through the whole pipeline: write a real AMC, read it back
+    path = tmp_path / "60_99.amc"
+    clip.write_amc(path)
+    clip = bmsdb.read_clip(path, asf=FIXTURES / "60.asf", fps=clip.fps)
+    result = analyse_clip(clip)
+    for t in truth:
+        want = (min(t["start"], t["partner_start"] or t["start"]),
+                max(t["end"], t["partner_end"] or t["end"]))
+        assert any(iou(e, want) >= 0.5 for e in found_extents(result, t["motif"])), \
+            (kind, t, [f.to_dict() for f in result.findings])
+    # and nothing else: the truth is exact by construction
+    assert {f.motif for f in result.findings} == {t["motif"] for t in truth}
+
+
+@pytest.mark.parametrize("kind", ["single", "filler"])
+def test_single_phrases_are_clean(planted, kind):
+    clip, truth = planted[kind]
+    assert truth == [] and analyse_clip(clip).findings == []
+
+
+def test_walk_is_anti_phase_with_its_stride(walk):
+    result = analyse_clip(walk)
+    anti = [f for f in result.findings if f.motif == "anti_phase"]
+    assert len(anti) == 1 and iou(anti[0].extent, (0, walk.frames)) > 0.8
+    assert 1.0 < anti[0].period / walk.fps < 1.2        # 07_01: a stride of ~1.08 s
+    assert {f.motif for f in result.findings} <= {"anti_phase", "path_repetition"}
+    assert "symmetric" not in {f.motif for f in result.findings}
+
+
+def test_mirror_keeps_every_finding(planted):
+    """Z and Z* of the mirror equal those of the clip, so do the findings."""
+    for kind in ("mirror", "mirrev", "rstate"):
+        clip, _ = planted[kind]
+        plain = [f.to_dict() for f in analyse_clip(clip).findings]
+        mirrored = [f.to_dict() for f in analyse_clip(clip.mirrored()).findings]
+        assert mirrored == plain
+
+
+def test_time_reversal_reverses_intervals(planted, walk):
+    for clip in (planted["mirror"][0], planted["reverse"][0], planted["state"][0], walk):
+        n = clip.frames
+        fwd = analyse_clip(clip).findings
+        back = analyse_clip(clip.reversed()).findings
+        assert sorted(f.motif for f in fwd) == sorted(f.motif for f in back)
+        for f in fwd:
+            lo, hi = f.extent
+            match = [b for b in back if b.motif == f.motif and iou(b.extent, (n - hi, n - lo)) > 0.8]
+            assert match, (f, back)
+
+
+@pytest.mark.skipif(not (SHARED_CMU / "13_29.amc").exists(), reason="shared CMU folder is absent")
+def test_exercise_take_segments_and_jumping_jacks():
+    take = bmsdb.read_clip(SHARED_CMU / "13_29.amc")
+    result = analyse_clip(take)
+    assert 4 <= len(result.segments) <= 10
+    starts = [a for a, _ in result.segments]
+    assert starts[0] == 0 and result.segments[-1][1] == take.frames
+    jacks = jumping_jack_bouts(take)[0]                        # about 0 .. 4.4 s
+    assert any(abs(a - jacks[1]) < 0.6 * take.fps for a in starts[1:])
+    assert not any(jacks[0] + take.fps < a < jacks[1] - take.fps for a in starts)
+    sym = [f for f in result.findings if f.motif == "symmetric"]
+    assert any(iou((f.start, f.end), jacks) > 0.7 for f in sym)
+    assert result.segment_descriptors.shape == (len(result.segments), DESCRIPTOR_SIZE)
+
+
+def test_json_shape(walk):
+    doc = analyse_clip(walk).to_dict()
+    assert set(doc) == {"clip", "fps", "frames", "segments", "motifs"}
+    for m in doc["motifs"]:
+        assert set(m) == {"motif", "start", "end", "score", "partner_start", "partner_end", "period"}
+        assert m["motif"] in MOTIFS and 0 <= m["score"] <= 1 and 0 <= m["start"] < m["end"] <= walk.frames
+
+
+def test_descriptors_are_fixed_length_and_tell_kinds_apart(planted, walk):
+    a = analyse_clip(planted["mirror"][0]).clip_descriptor
+    b = analyse_clip(planted["repeat"][0]).clip_descriptor
+    w = analyse_clip(walk).clip_descriptor
+    assert a.shape == b.shape == w.shape == (DESCRIPTOR_SIZE,) and a.dtype == np.float32
+    reflected = MOTIFS.index("reflected_path_repetition")
+    path = MOTIFS.index("path_repetition")
+    assert a[2 * reflected] > 0.9 and a[2 * path] == 0
+    assert b[2 * path] > 0.9 and b[2 * reflected] == 0
+
+
+def test_bad_inputs():
+    with pytest.raises(ParameterError):
+        MotifParams(path_deg=-1)
+    with pytest.raises(ParameterError):
+        detect_motifs(np.zeros((3, 4)), np.zeros((3, 4)), np.zeros(3), 30)
+    with pytest.raises(ParameterError):
+        detect_motifs(np.zeros((4, 4)), np.zeros((4, 4)), np.zeros(3), 30)
+    assert segment(np.zeros((10, 10)), 30) == [(0, 10)]
