@@ -1,0 +1,248 @@
+"""The SQL catalogue: engine, sessions, and the queries the archive needs.
+
+SQLite runs in WAL mode (set once, when the file is made; it persists) so a
+reader sees the last committed state while one writer works; every connection
+turns foreign keys on and waits for a busy database instead of failing at once.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import re
+from contextlib import contextmanager
+from datetime import datetime, timezone
+from typing import Iterator
+
+from sqlalchemy import create_engine, event, func, select
+from sqlalchemy.engine import Engine, make_url
+from sqlalchemy.exc import ArgumentError, NoSuchModuleError, OperationalError, SQLAlchemyError
+from sqlalchemy.orm import Session, sessionmaker
+
+from ..errors import NotFoundError, ParameterError, StoreError
+from .models import ArchiveInfo, Clip, Skeleton, Subject
+
+#: Seconds a connection waits for another writer before giving up (SQLite).
+BUSY_TIMEOUT_S = 60
+
+#: ``--where`` keys that are catalogue columns; any other key is a metadata key.
+WHERE_COLUMNS = {
+    "id": (Clip.id, int), "name": (Clip.name, str), "clip": (Clip.name, str),
+    "fps": (Clip.fps, float), "frames": (Clip.frames, int),
+    "duration": (Clip.duration, float), "source": (Clip.source_path, str),
+    "subject": (Subject.name, str), "skeleton": (Skeleton.name, str),
+}
+
+
+def make_engine(url: str) -> Engine:
+    """An engine for a catalogue URL, SQLite set up for concurrent use."""
+    try:
+        parsed = make_url(url)
+    except ArgumentError:
+        raise StoreError(f"not a database URL: {url!r}") from None
+    parsed = _with_installed_driver(parsed)
+    try:
+        if parsed.get_backend_name() == "sqlite":
+            engine = create_engine(parsed, connect_args={"timeout": BUSY_TIMEOUT_S})
+            event.listen(engine, "connect", _sqlite_on_connect)
+        else:
+            engine = create_engine(parsed, pool_pre_ping=True)
+    except (NoSuchModuleError, ModuleNotFoundError, ImportError) as exc:
+        raise StoreError(f"no database driver for {parsed.drivername!r} ({exc}); for "
+                         "PostgreSQL install bmsdb[postgres]") from None
+    return engine
+
+
+def _with_installed_driver(url):
+    """A bare ``postgresql://`` URL means psycopg 3 to SQLAlchemy 2.1 and psycopg2
+    to 2.0; use whichever of the two is installed."""
+    if url.drivername != "postgresql":
+        return url
+    for module, driver in (("psycopg", "postgresql+psycopg"), ("psycopg2", "postgresql+psycopg2")):
+        if importlib.util.find_spec(module) is not None:
+            return url.set(drivername=driver)
+    return url
+
+
+def _sqlite_on_connect(dbapi_connection, _record) -> None:
+    cursor = dbapi_connection.cursor()
+    cursor.execute("PRAGMA foreign_keys=ON")
+    # NORMAL is durable across application crashes in WAL mode; a power cut may
+    # lose the last commits, never corrupt the file.
+    cursor.execute("PRAGMA synchronous=NORMAL")
+    cursor.close()
+
+
+def enable_wal(engine: Engine) -> None:
+    if engine.dialect.name == "sqlite":
+        with engine.connect() as conn:
+            mode = conn.exec_driver_sql("PRAGMA journal_mode=WAL").scalar()
+        if str(mode).lower() != "wal":
+            raise StoreError(f"SQLite would not use WAL mode (got {mode!r})",
+                             file=engine.url.database)
+
+
+def describe_url(url: str) -> str:
+    """The URL with any password hidden, for messages and ``show``."""
+    try:
+        return make_url(url).render_as_string(hide_password=True)
+    except ArgumentError:
+        return url
+
+
+class Catalogue:
+    """Sessions and queries over one catalogue database."""
+
+    def __init__(self, url: str):
+        self.url = url
+        self.engine = make_engine(url)
+        self._sessions = sessionmaker(self.engine, expire_on_commit=False)
+
+    def close(self) -> None:
+        self.engine.dispose()
+
+    @contextmanager
+    def session(self) -> Iterator[Session]:
+        """A session whose database errors become :class:`StoreError`; the caller
+        commits."""
+        session = self._sessions()
+        try:
+            yield session
+        except OperationalError as exc:
+            session.rollback()
+            raise StoreError(f"catalogue database error: {exc.orig}") from None
+        except BaseException:
+            session.rollback()
+            raise
+        finally:
+            session.close()
+
+    # ---- archive identity ----------------------------------------------------
+    def get_info(self, key: str) -> str | None:
+        with self.session() as s:
+            row = s.get(ArchiveInfo, key)
+            return None if row is None else row.value
+
+    def set_info(self, key: str, value: str) -> None:
+        with self.session() as s:
+            s.merge(ArchiveInfo(key=key, value=value))
+            s.commit()
+
+    # ---- lookups -----------------------------------------------------------------
+    @staticmethod
+    def clip_by_name(session: Session, name: str) -> Clip | None:
+        return session.scalars(select(Clip).where(Clip.name == name)).one_or_none()
+
+    @staticmethod
+    def clips_by_content(session: Session, content_sha256: str) -> list[Clip]:
+        return list(session.scalars(select(Clip).where(Clip.content_sha256 == content_sha256)))
+
+    def require_clip(self, session: Session, name: str) -> Clip:
+        clip = self.clip_by_name(session, name)
+        if clip is None:
+            raise NotFoundError(f"no clip named {name!r} in the archive", clip=name)
+        return clip
+
+    def known_contents(self) -> dict[str, str]:
+        """{content sha256: clip name} of every clip."""
+        with self.session() as s:
+            return {h: n for h, n in s.execute(select(Clip.content_sha256, Clip.name))}
+
+    @staticmethod
+    def skeleton_for(session: Session, name: str, asf_text: str, sha256: str,
+                     bone_names) -> Skeleton:
+        """The skeleton row for this ASF text, added when new."""
+        row = session.scalars(select(Skeleton).where(Skeleton.content_sha256 == sha256)
+                              ).one_or_none()
+        if row is None:
+            row = Skeleton(name=name, content_sha256=sha256, asf_text=asf_text,
+                           bone_names=list(bone_names))
+            session.add(row)
+            session.flush()
+        return row
+
+    @staticmethod
+    def subject_for(session: Session, name: str | None, description: str | None) -> Subject | None:
+        if not name:
+            return None
+        row = session.scalars(select(Subject).where(Subject.name == name)).one_or_none()
+        if row is None:
+            row = Subject(name=name, description=description or None)
+            session.add(row)
+            session.flush()
+        elif description and not row.description:
+            row.description = description
+        return row
+
+    def add_clip(self, session: Session, *, name: str, content_sha256: str,
+                 payload_sha256: str, fps: float, frames: int, source: str | None,
+                 h5_path: str, metadata: dict, skeleton: Skeleton) -> Clip:
+        """Add a clip row (and its subject, when new); the caller commits."""
+        subject = self.subject_for(session, *subject_of(name, metadata))
+        row = Clip(name=name, content_sha256=content_sha256, payload_sha256=payload_sha256,
+                   fps=float(fps), frames=int(frames), duration=frames / fps,
+                   source_path=source, h5_path=h5_path, subject=subject,
+                   skeleton_id=skeleton.id, extra=dict(metadata),
+                   ingested_at=datetime.now(timezone.utc))
+        session.add(row)
+        session.flush()
+        return row
+
+    # ---- listing -------------------------------------------------------------------
+    def list_clips(self, where: list[tuple[str, str]] | None = None) -> list[Clip]:
+        """Clips in id order, filtered by ``(key, value)`` pairs (all must hold).
+        A key is a column (``WHERE_COLUMNS``) or else a metadata key; values are
+        plain data, bound as parameters, never SQL text."""
+        query = select(Clip).outerjoin(Clip.subject).join(Clip.skeleton).order_by(Clip.id)
+        for key, value in where or []:
+            query = query.where(self._condition(key, value))
+        with self.session() as s:
+            return list(s.scalars(query).unique())
+
+    @staticmethod
+    def _condition(key: str, value: str):
+        if key in WHERE_COLUMNS:
+            column, kind = WHERE_COLUMNS[key]
+            try:
+                typed = kind(value)
+            except ValueError:
+                raise ParameterError(f"--where {key}={value!r}: {key} takes a number") from None
+            return column == typed
+        if not key:
+            raise ParameterError("--where needs KEY=VALUE with a non-empty KEY")
+        return Clip.extra[key].as_string() == value
+
+    def count_clips(self) -> int:
+        with self.session() as s:
+            return s.scalar(select(func.count()).select_from(Clip)) or 0
+
+    def checksum(self) -> str:
+        """A hash of every clip's id and payload: what an index was built from."""
+        h = hashlib.sha256()
+        with self.session() as s:
+            for clip_id, payload in s.execute(select(Clip.id, Clip.payload_sha256)
+                                              .order_by(Clip.id)):
+                h.update(f"{clip_id}:{payload}\n".encode())
+        return h.hexdigest()
+
+
+_CMU_SUBJECT = re.compile(r"^0*(\d+)_")
+
+
+def subject_of(name: str, metadata: dict) -> tuple[str | None, str | None]:
+    """(subject, description) of a clip: the sheet's ``subject`` column, else the
+    CMU naming (``07_01`` is subject 7, as CMU's index writes it)."""
+    subject = str(metadata.get("subject") or "").strip()
+    if not subject:
+        m = _CMU_SUBJECT.match(name)
+        subject = m.group(1) if m else ""
+    description = str(metadata.get("subject_description") or "").strip() or None
+    return (subject or None), description
+
+
+def database_error(exc: SQLAlchemyError) -> StoreError:
+    orig = getattr(exc, "orig", None)
+    return StoreError(f"catalogue database error: {orig or exc}")
+
+
+__all__ = ["Catalogue", "make_engine", "enable_wal", "describe_url", "WHERE_COLUMNS",
+           "database_error", "subject_of"]

@@ -1,0 +1,473 @@
+"""One HDF5 file per clip: the file format, its writer and its reader.
+
+Layout, ``format_version`` 1 (every group carries its own ``format_version``)::
+
+    /              attrs  format="bmsdb-clip", format_version, name, fps, frames,
+                          content_sha256 (of the AMC bytes), payload_sha256 (of the
+                          arrays and header below), source, metadata (JSON), created_by
+    /motion        attrs  format_version, encoding ("decimal" | "float64"), layout
+                          (JSON [[bone, [dofs]], ...]), angle_unit, first_frame,
+                          asf_header, comments (JSON)
+        mantissa (N, C) int, exponent (N, C) int8,         value = mantissa * 10**exponent
+        exception_index (K,) int64, exception_value (K,)   flat positions kept as float64
+        values (N, C) float64                              instead, when encoding="float64"
+    /quaternions   (N, B, 4) w x y z, bone order of /skeleton/bone_names (absent
+                   when the archive stores none: they follow from /motion exactly)
+    /translation   (N, 3) float64, metres
+    /skeleton      attrs  format_version, name, asf_sha256, length_unit
+        asf_text   the ASF file's text, so the skeleton is rebuilt exactly
+        bone_names (B,) strings
+    /derived       attrs  format_version
+        /<kind>/<key>   attrs format_version, kind, params (JSON); the arrays
+
+Arrays are chunked along time and stored gzip+shuffle. A published file is never
+modified in place: :func:`put_derived` writes a new file and renames it over the
+old, so readers need no locks and a crash leaves the old file or the new one.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..clip import Clip
+from ..errors import FormatVersionError, IntegrityError, ParameterError, StoreError
+from ..io.amc import Motion
+from ..io.asf import parse_asf
+from ..skeleton import Skeleton
+from .encoding import decode_decimal, encode_decimal
+
+FORMAT = "bmsdb-clip"
+FORMAT_VERSION = 1
+QUATERNION_STORAGE = ("float64", "float32", "none")
+#: Chunks of about this many bytes: big enough for gzip, small enough to read a slice.
+CHUNK_BYTES = 512 * 1024
+_COMPRESSION = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+_KIND = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+_ARRAY_NAME = _KIND
+
+
+def sha256_text(text: str) -> str:
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+# ---- writing -----------------------------------------------------------------
+def write_clip_file(path, clip: Clip, *, asf_text: str, content_sha256: str,
+                    quaternions: str = "float64", created_by: str = "") -> str:
+    """Write ``clip`` to a new file at ``path`` (a temporary name: the caller
+    publishes it) and fsync it. Returns the payload hash."""
+    if quaternions not in QUATERNION_STORAGE:
+        raise ParameterError(f"quaternion storage must be one of {', '.join(QUATERNION_STORAGE)}")
+    path = os.fspath(path)
+    motion = clip.motion
+    quats = None if quaternions == "none" else clip.quaternions.astype(quaternions)
+    translation = np.ascontiguousarray(clip.translation, dtype=np.float64)
+    header = _payload_header(clip.fps, motion, clip.metadata, clip.skeleton.names,
+                             sha256_text(asf_text), quaternions)
+    payload = payload_sha256(header, motion.values, quats, translation, asf_text)
+    try:
+        with h5py.File(path, "w", locking=False, track_order=True) as h5:
+            h5.attrs.update({"format": FORMAT, "format_version": FORMAT_VERSION,
+                             "name": clip.name, "fps": clip.fps, "frames": motion.frames,
+                             "content_sha256": content_sha256, "payload_sha256": payload,
+                             "source": clip.source or "",
+                             "metadata": _json(clip.metadata), "created_by": created_by})
+            _write_motion(h5.create_group("motion"), motion)
+            if quats is not None:
+                _dataset(h5, "quaternions", quats)
+            _dataset(h5, "translation", translation)
+            _write_skeleton(h5.create_group("skeleton"), clip.skeleton, asf_text)
+            h5.create_group("derived").attrs["format_version"] = FORMAT_VERSION
+        fsync_file(path)
+    except OSError as exc:
+        raise StoreError(f"cannot write clip file: {exc}", file=path, clip=clip.name) from None
+    return payload
+
+
+def _write_motion(group: h5py.Group, motion: Motion) -> None:
+    encoded = encode_decimal(motion.values)
+    group.attrs.update({
+        "format_version": FORMAT_VERSION,
+        "encoding": "decimal" if encoded is not None else "float64",
+        "layout": _json([[bone, list(dofs)] for bone, dofs in motion.layout]),
+        "angle_unit": motion.angle_unit, "first_frame": motion.first_frame,
+        "asf_header": motion.asf_path or "", "comments": _json(list(motion.comments))})
+    if encoded is None:
+        _dataset(group, "values", motion.values)
+        return
+    _dataset(group, "mantissa", encoded.mantissa)
+    _dataset(group, "exponent", encoded.exponent)
+    group.create_dataset("exception_index", data=encoded.exception_index)
+    group.create_dataset("exception_value", data=encoded.exception_value)
+
+
+def _write_skeleton(group: h5py.Group, skeleton: Skeleton, asf_text: str) -> None:
+    group.attrs.update({"format_version": FORMAT_VERSION, "name": skeleton.name,
+                        "asf_sha256": sha256_text(asf_text),
+                        "length_unit": skeleton.length_unit})
+    group.create_dataset("asf_text", data=asf_text, dtype=h5py.string_dtype())
+    group.create_dataset("bone_names", data=list(skeleton.names), dtype=h5py.string_dtype())
+
+
+def _dataset(group: h5py.Group, name: str, data: np.ndarray) -> h5py.Dataset:
+    data = np.ascontiguousarray(data)
+    if data.ndim == 0 or data.size == 0:
+        return group.create_dataset(name, data=data)
+    row_bytes = max(1, data.itemsize * int(np.prod(data.shape[1:])))
+    rows = int(max(1, min(data.shape[0], CHUNK_BYTES // row_bytes)))
+    return group.create_dataset(name, data=data, chunks=(rows,) + data.shape[1:],
+                                **_COMPRESSION)
+
+
+def fsync_file(path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def fsync_dir(path) -> None:
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def publish(temp_path, final_path) -> None:
+    """Rename a finished temporary file to its final name, durably."""
+    final_path = Path(final_path)
+    os.replace(temp_path, final_path)
+    fsync_dir(final_path.parent)
+
+
+# ---- the payload hash --------------------------------------------------------
+def _payload_header(fps, motion: Motion, metadata, bone_names, asf_sha256, quaternions) -> dict:
+    return {"fps": float(fps), "frames": int(motion.frames), "angle_unit": motion.angle_unit,
+            "first_frame": int(motion.first_frame),
+            "layout": [[bone, list(dofs)] for bone, dofs in motion.layout],
+            "metadata": dict(metadata), "bone_names": list(bone_names),
+            "asf_sha256": asf_sha256, "quaternions": quaternions}
+
+
+def payload_sha256(header: dict, values: np.ndarray, quaternions: np.ndarray | None,
+                   translation: np.ndarray, asf_text: str) -> str:
+    """A hash of what a clip file says, independent of how HDF5 laid it out."""
+    h = hashlib.sha256(_json(header).encode("utf-8"))
+    for array in (values, quaternions, translation):
+        if array is not None:
+            a = np.ascontiguousarray(array)
+            h.update(f"|{a.dtype.str}{a.shape}|".encode())
+            h.update(a.astype(a.dtype.newbyteorder("<"), copy=False).tobytes())
+    h.update(asf_text.encode("utf-8"))
+    return h.hexdigest()
+
+
+# ---- reading -----------------------------------------------------------------
+class ClipFile:
+    """A clip file opened for reading; use it as a context manager.
+
+    Raises :class:`FormatVersionError` when a group was written by a newer
+    format, :class:`StoreError` when the file is not a readable clip file.
+    """
+
+    def __init__(self, path):
+        self.path = os.fspath(path)
+        try:
+            self._h5 = h5py.File(self.path, "r", locking=False)
+        except FileNotFoundError:
+            raise StoreError("clip file is missing", file=self.path) from None
+        except OSError as exc:
+            raise StoreError(f"cannot read clip file: {exc}", file=self.path) from None
+        try:
+            if self._h5.attrs.get("format") != FORMAT:
+                raise StoreError("not a bmsdb clip file", file=self.path)
+            for group in (self._h5, self._group("motion"), self._group("skeleton"),
+                          self._group("derived")):
+                check_format_version(group, self.path)
+        except BaseException:
+            self._h5.close()
+            raise
+
+    def _group(self, name: str) -> h5py.Group:
+        try:
+            return self._h5[name]
+        except KeyError:
+            raise StoreError(f"clip file lacks its /{name} group", file=self.path) from None
+
+    def close(self) -> None:
+        self._h5.close()
+
+    def __enter__(self) -> "ClipFile":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ---- what the root says -------------------------------------------------
+    @property
+    def attrs(self) -> dict:
+        return dict(self._h5.attrs)
+
+    @property
+    def name(self) -> str:
+        return str(self._h5.attrs["name"])
+
+    @property
+    def fps(self) -> float:
+        return float(self._h5.attrs["fps"])
+
+    @property
+    def frames(self) -> int:
+        return int(self._h5.attrs["frames"])
+
+    @property
+    def content_sha256(self) -> str:
+        return str(self._h5.attrs["content_sha256"])
+
+    @property
+    def recorded_payload_sha256(self) -> str:
+        return str(self._h5.attrs["payload_sha256"])
+
+    @property
+    def source(self) -> str | None:
+        return str(self._h5.attrs.get("source", "")) or None
+
+    @property
+    def metadata(self) -> dict:
+        return json.loads(self._h5.attrs.get("metadata", "{}"))
+
+    @property
+    def quaternion_storage(self) -> str:
+        q = self._h5.get("quaternions")
+        return "none" if q is None else str(q.dtype)
+
+    # ---- arrays ------------------------------------------------------------
+    def read_motion(self) -> Motion:
+        g = self._group("motion")
+        a = g.attrs
+        layout = tuple((bone, tuple(dofs)) for bone, dofs in json.loads(a["layout"]))
+        encoding = str(a["encoding"])
+        try:
+            if encoding == "decimal":
+                values = decode_decimal(g["mantissa"][()], g["exponent"][()],
+                                        g["exception_index"][()], g["exception_value"][()])
+            elif encoding == "float64":
+                values = np.asarray(g["values"][()], dtype=np.float64)
+            else:
+                raise StoreError(f"unknown motion encoding {encoding!r}", file=self.path)
+        except (KeyError, OSError) as exc:
+            raise StoreError(f"cannot read /motion: {exc}", file=self.path) from None
+        return Motion(values=values, layout=layout, angle_unit=str(a["angle_unit"]),
+                      first_frame=int(a["first_frame"]),
+                      asf_path=str(a.get("asf_header", "")) or None,
+                      comments=json.loads(a.get("comments", "[]")))
+
+    def read_quaternions(self) -> np.ndarray | None:
+        q = self._h5.get("quaternions")
+        return None if q is None else self._read(q)
+
+    def read_translation(self) -> np.ndarray:
+        return self._read(self._h5["translation"])
+
+    def _read(self, dataset: h5py.Dataset) -> np.ndarray:
+        try:
+            return dataset[()]
+        except OSError as exc:
+            raise StoreError(f"cannot read {dataset.name}: {exc}", file=self.path) from None
+
+    @property
+    def asf_text(self) -> str:
+        return self._group("skeleton")["asf_text"].asstr()[()]
+
+    @property
+    def asf_sha256(self) -> str:
+        return str(self._group("skeleton").attrs["asf_sha256"])
+
+    @property
+    def skeleton_name(self) -> str:
+        return str(self._group("skeleton").attrs["name"])
+
+    @property
+    def bone_names(self) -> tuple[str, ...]:
+        return tuple(self._group("skeleton")["bone_names"].asstr()[()])
+
+    def read_skeleton(self) -> Skeleton:
+        return parse_asf(self.asf_text, path=f"{self.path}:/skeleton/asf_text",
+                         name=self.skeleton_name)
+
+    def compute_payload_sha256(self, motion: Motion | None = None) -> str:
+        motion = motion or self.read_motion()
+        header = _payload_header(self.fps, motion, self.metadata, self.bone_names,
+                                 sha256_text(self.asf_text), self.quaternion_storage)
+        return payload_sha256(header, motion.values, self.read_quaternions(),
+                              self.read_translation(), self.asf_text)
+
+    def verify(self, motion: Motion | None = None) -> None:
+        """Raise :class:`IntegrityError` unless the arrays match the recorded hash."""
+        if self.compute_payload_sha256(motion) != self.recorded_payload_sha256:
+            raise IntegrityError("the arrays do not match the payload hash recorded in the file",
+                                 file=self.path, clip=self.name)
+
+    def to_clip(self, skeleton: Skeleton | None = None, verify: bool = True) -> Clip:
+        """The clip, exactly as ingested. Its quaternions and translation are those
+        stored, when stored as float64 (the same numbers the kinematics gives)."""
+        motion = self.read_motion()
+        if verify:
+            self.verify(motion)
+        skeleton = skeleton or self.read_skeleton()
+        clip = Clip(self.name, skeleton, motion, self.fps, self.source, self.metadata)
+        if self.quaternion_storage == "float64":
+            clip.__dict__["quaternions"] = self.read_quaternions()  # the cached_property
+            clip.__dict__["translation"] = self.read_translation()
+        return clip
+
+    # ---- derived data --------------------------------------------------------
+    def derived(self, kind: str, params: dict) -> dict[str, np.ndarray] | None:
+        entry = self._h5.get(f"derived/{_check_kind(kind)}/{derived_key(params)}")
+        if entry is None:
+            return None
+        check_format_version(entry, self.path)
+        if entry.attrs.get("params") != canonical_params(params):
+            return None  # a hash collision, in theory
+        return {name: self._read(ds) for name, ds in entry.items()}
+
+    def derived_entries(self) -> list[dict]:
+        out = []
+        for kind, group in self._group("derived").items():
+            for key, entry in group.items():
+                out.append({"kind": kind, "key": key,
+                            "params": json.loads(entry.attrs.get("params", "{}")),
+                            "arrays": sorted(entry)})
+        return out
+
+
+def check_format_version(group, path) -> None:
+    version = group.attrs.get("format_version")
+    if version is None:
+        raise StoreError(f"group {group.name} has no format_version", file=path)
+    if int(version) > FORMAT_VERSION:
+        raise FormatVersionError(
+            f"group {group.name} has format_version {int(version)}; this bmsdb reads "
+            f"clip files up to version {FORMAT_VERSION}: upgrade bmsdb", file=path)
+
+
+def read_clip_file(path, verify: bool = True) -> Clip:
+    with ClipFile(path) as f:
+        return f.to_clip(verify=verify)
+
+
+# ---- derived data: copy on write --------------------------------------------
+def canonical_params(params: dict) -> str:
+    """The parameters as canonical JSON: the identity of a derived entry."""
+    if not isinstance(params, dict):
+        raise ParameterError("derived-data parameters must be a dict")
+    try:
+        return json.dumps(_plain(params), sort_keys=True, separators=(",", ":"),
+                          allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(f"derived-data parameters must be plain JSON data: {exc}") from None
+
+
+def derived_key(params: dict) -> str:
+    return hashlib.sha256(canonical_params(params).encode()).hexdigest()[:20]
+
+
+def put_derived(path, temp_path, kind: str, params: dict, arrays: dict) -> None:
+    """Store ``arrays`` as the derived entry (kind, params) of the clip file at
+    ``path``, replacing an entry with the same parameters. Copy on write: the new
+    file is built at ``temp_path`` and renamed over the old one. The caller
+    serializes writers of one file."""
+    kind = _check_kind(kind)
+    key = derived_key(params)
+    arrays = _check_arrays(arrays)
+    path, temp_path = os.fspath(path), os.fspath(temp_path)
+    with ClipFile(path) as source:  # checks the versions before anything is written
+        try:
+            with h5py.File(temp_path, "w", locking=False, track_order=True) as out:
+                _copy_except(source._h5, out, skip=f"/derived/{kind}/{key}")
+                entry = out.require_group(f"derived/{kind}").create_group(key)
+                out[f"derived/{kind}"].attrs["format_version"] = FORMAT_VERSION
+                entry.attrs.update({"format_version": FORMAT_VERSION, "kind": kind,
+                                    "params": canonical_params(params)})
+                for name, array in arrays.items():
+                    _dataset(entry, name, array)
+            fsync_file(temp_path)
+        except OSError as exc:
+            _unlink(temp_path)
+            raise StoreError(f"cannot write derived data: {exc}", file=path) from None
+        except BaseException:
+            _unlink(temp_path)
+            raise
+    publish(temp_path, path)
+
+
+def _copy_except(source: h5py.Group, target: h5py.Group, skip: str) -> None:
+    """Copy a file's tree (raw chunks, no recompression) leaving out one group;
+    rebuilding the file each time also gives back the space of replaced entries."""
+    target.attrs.update(dict(source.attrs))
+    for name, obj in source.items():
+        if obj.name == skip:
+            continue
+        if isinstance(obj, h5py.Group) and skip.startswith(obj.name + "/"):
+            group = target.create_group(name, track_order=True)
+            _copy_except(obj, group, skip)
+        else:
+            source.copy(obj, target, name=name)
+
+
+def _check_kind(kind: str) -> str:
+    if not isinstance(kind, str) or not _KIND.match(kind):
+        raise ParameterError(f"derived-data kind {kind!r} must be a short name of letters, "
+                             "digits, '_', '-' or '.'")
+    return kind
+
+
+def _check_arrays(arrays: dict) -> dict[str, np.ndarray]:
+    if not isinstance(arrays, dict) or not arrays:
+        raise ParameterError("derived data needs a dict of one or more named arrays")
+    out = {}
+    for name, value in arrays.items():
+        if not isinstance(name, str) or not _ARRAY_NAME.match(name):
+            raise ParameterError(f"derived array name {name!r} must be a short plain name")
+        array = np.asarray(value)
+        if array.dtype.kind not in "biuf":
+            raise ParameterError(f"derived array {name!r} must be numeric or boolean, "
+                                 f"not {array.dtype}")
+        out[name] = array
+    return out
+
+
+def _unlink(path) -> None:
+    try:
+        os.unlink(path)
+    except FileNotFoundError:
+        pass
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _json(value) -> str:
+    return json.dumps(_plain(value), sort_keys=True, ensure_ascii=False, allow_nan=False)
+
+
+def get_derived_from(path, kind: str, params: dict) -> dict[str, np.ndarray] | None:
+    """The arrays of a derived entry of the clip file at ``path``, or None."""
+    with ClipFile(path) as f:
+        return f.derived(kind, params)
