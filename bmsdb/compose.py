@@ -60,3 +60,28 @@ def hold(clip: Clip, frame: int, frames: int, name: str | None = None) -> Clip:
     motion = Motion(values=values, layout=clip.motion.layout, angle_unit=clip.motion.angle_unit,
                     asf_path=clip.motion.asf_path)
     return Clip(name or f"{clip.name}@{frame}x{frames}", clip.skeleton, motion, clip.fps)
+
+
+def retime(clip: Clip, tempo: float, name: str | None = None) -> Clip:
+    """The clip played ``tempo`` times as fast (0.8: slower and longer), resampled
+    at its own frame rate. Angle channels are unwrapped before linear
+    interpolation so a wrap from +180° to −180° does not sweep through 0°."""
+    if not (np.isfinite(tempo) and 0.1 <= tempo <= 10):
+        raise ParameterError(f"tempo must be between 0.1 and 10, got {tempo!r}", clip=clip.name)
+    values = clip.motion.values
+    n = values.shape[0]
+    count = max(2, int(round((n - 1) / tempo)) + 1)
+    t = np.linspace(0, n - 1, count)
+    turn = 360.0 if clip.motion.angle_unit == "deg" else 2 * np.pi
+    out = np.empty((count, values.shape[1]))
+    col = 0
+    for name_, dofs in clip.motion.layout:
+        for k, d in enumerate(dofs):
+            v = values[:, col + k]
+            if d.startswith("r"):
+                v = np.unwrap(v, period=turn)
+            out[:, col + k] = np.interp(t, np.arange(n), v)
+        col += len(dofs)
+    motion = Motion(values=out, layout=clip.motion.layout, angle_unit=clip.motion.angle_unit,
+                    asf_path=clip.motion.asf_path)
+    return Clip(name or f"{clip.name}@{tempo:g}x", clip.skeleton, motion, clip.fps)

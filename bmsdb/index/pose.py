@@ -1,0 +1,226 @@
+"""The pose index: one chordal embedding per analysis frame, in faiss.
+
+Frames are indexed at about ``ANALYSIS_FPS`` (evenly spaced, first and last
+included). The faiss id of a frame is ``clip_id << 24 | k``: the catalogue id of
+its clip and the frame's analysis index k, so ids always agree with the
+catalogue. Beside the faiss file the index keeps the frames' states (float32),
+so hits can be verified with the exact paper metric without opening HDF5.
+
+Inner product over the embedding is ``1 − D_chordal``, and the mirror image is a
+fixed signed permutation of the embedding, so a reflected query costs what a
+plain one costs. Exact mode searches everything (a flat index, or an IVF index
+probed in every list); approximate mode probes ``nprobe`` lists.
+
+Layout of the index folder (written under temporary names, then renamed):
+``pose.faiss``, ``pose-states.npy`` (M, J, 4) float32, ``pose.json`` (format
+name and version, factory string, joint names, clip table).
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FormatVersionError, ParameterError, StoreError
+from ..motifs import analysis_frames  # noqa: F401  (one definition of the time base)
+
+FORMAT = "bmsdb-pose-index"
+FORMAT_VERSION = 1
+ANALYSIS_FPS = 30.0
+INDEX_JOINTS = "paper"
+INDEX_ROOT = "heading-free"
+FRAME_BITS = 24
+#: Up to this many frames the exact flat index is fast enough for any query.
+FLAT_LIMIT = 200_000
+DEFAULT_NPROBE = 24
+
+
+def frame_id(clip_id: int, k) -> np.ndarray:
+    """faiss id of analysis frame(s) k of a clip."""
+    return (np.int64(clip_id) << FRAME_BITS) | np.asarray(k, dtype=np.int64)
+
+
+def split_id(ids) -> tuple[np.ndarray, np.ndarray]:
+    """(clip ids, analysis frame indices) of faiss ids."""
+    ids = np.asarray(ids, dtype=np.int64)
+    return ids >> FRAME_BITS, ids & ((1 << FRAME_BITS) - 1)
+
+
+def choose_factory(n_vectors: int) -> str:
+    """``Flat`` for small archives, ``IVF{nlist},Flat`` (nlist ≈ 4√n) for large."""
+    if n_vectors <= FLAT_LIMIT:
+        return "Flat"
+    nlist = int(2 ** round(np.log2(4 * np.sqrt(n_vectors))))
+    return f"IVF{nlist},Flat"
+
+
+@dataclass
+class ClipEntry:
+    """Where one clip's analysis frames sit in the index."""
+
+    clip_id: int
+    name: str
+    fps: float
+    frames: int
+    offset: int          # first row in the states array
+    count: int           # analysis frames
+
+
+class PoseIndex:
+    """faiss over pose embeddings of an archive's clips (see the module docstring)."""
+
+    def __init__(self, folder, factory: str, joint_names: tuple[str, ...], twins: np.ndarray,
+                 index=None, states: np.ndarray | None = None, entries=None,
+                 checksum: str = ""):
+        import faiss  # noqa: F401  (only here and below: the index package knows faiss)
+        self.folder = Path(folder)
+        self.factory = factory
+        self.joint_names = tuple(joint_names)
+        self.twins = np.asarray(twins, dtype=np.intp)
+        self.dim = 10 * len(self.joint_names)
+        self.index = index if index is not None else self._empty_index(factory)
+        self.states = states if states is not None else np.zeros((0, len(joint_names), 4), np.float32)
+        self.entries: dict[int, ClipEntry] = dict(entries or {})
+        self.checksum = checksum
+        self.nprobe = DEFAULT_NPROBE
+
+    # ---- construction ------------------------------------------------------
+    def _empty_index(self, factory: str):
+        import faiss
+        if factory == "Flat":
+            return faiss.IndexIDMap2(faiss.IndexFlatIP(self.dim))
+        index = faiss.index_factory(self.dim, factory, faiss.METRIC_INNER_PRODUCT)
+        return index
+
+    @property
+    def trained(self) -> bool:
+        return bool(self.index.is_trained)
+
+    def train(self, sample: np.ndarray) -> None:
+        """Train an IVF index on a sample of embeddings (needs ≥ 39 per list)."""
+        if not self.trained:
+            self.index.train(np.ascontiguousarray(sample, dtype=np.float32))
+
+    def add_clip(self, clip_id: int, name: str, states: np.ndarray, fps: float, frames: int) -> int:
+        """Add a clip's analysis-frame states (M, J, 4). Returns M."""
+        from ..spectra.metrics import embed
+        if clip_id in self.entries:
+            self.remove_clip(clip_id)
+        if states.shape[1:] != (len(self.joint_names), 4):
+            raise ParameterError(f"clip {name!r} states have shape {states.shape}; the index "
+                                 f"holds {len(self.joint_names)} joints", clip=name)
+        if not self.trained:
+            raise StoreError("the pose index is not trained yet; rebuild it", clip=name)
+        m = states.shape[0]
+        vectors = embed(states, dtype=np.float32)
+        self.index.add_with_ids(vectors, frame_id(clip_id, np.arange(m)))
+        self.entries[clip_id] = ClipEntry(int(clip_id), name, float(fps), int(frames),
+                                          self.states.shape[0], m)
+        self.states = np.concatenate([self.states, states.astype(np.float32)])
+        return m
+
+    def remove_clip(self, clip_id: int) -> int:
+        """Remove a clip's frames; returns how many faiss removed."""
+        import faiss
+        entry = self.entries.pop(int(clip_id), None)
+        lo = int(frame_id(clip_id, 0))
+        removed = self.index.remove_ids(faiss.IDSelectorRange(lo, lo + (1 << FRAME_BITS)))
+        if entry is not None:  # compact the states; ids do not move, offsets do
+            keep = np.ones(self.states.shape[0], bool)
+            keep[entry.offset:entry.offset + entry.count] = False
+            self.states = self.states[keep]
+            for e in self.entries.values():
+                if e.offset > entry.offset:
+                    e.offset -= entry.count
+        return int(removed)
+
+    # ---- reading ---------------------------------------------------------------
+    @property
+    def ntotal(self) -> int:
+        return int(self.index.ntotal)
+
+    def clip_states(self, clip_id: int) -> np.ndarray:
+        e = self.entries[int(clip_id)]
+        return self.states[e.offset:e.offset + e.count]
+
+    def _set_probe(self, exact: bool) -> None:
+        import faiss
+        ivf = faiss.try_extract_index_ivf(self.index) if self.factory != "Flat" else None
+        if ivf is not None:
+            ivf.nprobe = ivf.nlist if exact else min(self.nprobe, ivf.nlist)
+
+    def search(self, vectors: np.ndarray, k: int, exact: bool = False):
+        """Top-k inner products: (scores (n, k), ids (n, k)); missing ids are −1."""
+        self._set_probe(exact)
+        k = max(1, min(k, max(1, self.ntotal)))
+        return self.index.search(np.ascontiguousarray(vectors, dtype=np.float32), k)
+
+    def range_search(self, vectors: np.ndarray, min_inner: float, exact: bool = True):
+        """Every frame with inner product ≥ min_inner, per query: list of id arrays."""
+        self._set_probe(exact)
+        lims, _, ids = self.index.range_search(np.ascontiguousarray(vectors, dtype=np.float32),
+                                               float(min_inner))
+        return [ids[lims[i]:lims[i + 1]] for i in range(len(lims) - 1)]
+
+    # ---- files -----------------------------------------------------------------
+    def save(self) -> None:
+        """Write the three files under temporary names, then rename each."""
+        import faiss
+        self.folder.mkdir(parents=True, exist_ok=True)
+        tmp = f".tmp-{os.getpid()}"
+        meta = {"format": FORMAT, "format_version": FORMAT_VERSION, "factory": self.factory,
+                "joints": list(self.joint_names), "twins": self.twins.tolist(),
+                "analysis_fps": ANALYSIS_FPS, "root": INDEX_ROOT, "checksum": self.checksum,
+                "ntotal": self.ntotal, "clips": [asdict(e) for e in self.entries.values()]}
+        paths = {"pose.faiss": None, "pose-states.npy": None, "pose.json": None}
+        try:
+            faiss.write_index(self.index, str(self.folder / ("pose.faiss" + tmp)))
+            with open(self.folder / ("pose-states.npy" + tmp), "wb") as fh:
+                np.save(fh, self.states)
+            (self.folder / ("pose.json" + tmp)).write_text(json.dumps(meta))
+            for name in paths:  # the json last: it names what the others hold
+                os.replace(self.folder / (name + tmp), self.folder / name)
+        except OSError as exc:
+            for name in paths:
+                (self.folder / (name + tmp)).unlink(missing_ok=True)
+            raise StoreError(f"cannot write the pose index: {exc.strerror}",
+                             file=str(self.folder)) from None
+
+    @classmethod
+    def exists(cls, folder) -> bool:
+        return (Path(folder) / "pose.json").exists()
+
+    @classmethod
+    def open(cls, folder) -> "PoseIndex":
+        import faiss
+        folder = Path(folder)
+        meta_path = folder / "pose.json"
+        try:
+            meta = json.loads(meta_path.read_text())
+        except FileNotFoundError:
+            raise StoreError("no pose index; run 'bmsdb index rebuild'", file=str(folder)) from None
+        except (OSError, ValueError) as exc:
+            raise StoreError(f"unreadable pose index metadata: {exc}", file=str(meta_path)) from None
+        if meta.get("format") != FORMAT:
+            raise StoreError("not a bmsdb pose index", file=str(meta_path))
+        if int(meta.get("format_version", 0)) > FORMAT_VERSION:
+            raise FormatVersionError(
+                f"pose index format version {meta['format_version']} is newer than this "
+                f"bmsdb reads ({FORMAT_VERSION}); upgrade bmsdb or rebuild the index",
+                file=str(meta_path))
+        try:
+            index = faiss.read_index(str(folder / "pose.faiss"))
+            states = np.load(folder / "pose-states.npy")
+        except (RuntimeError, OSError, ValueError) as exc:
+            raise StoreError(f"unreadable pose index: {exc}", file=str(folder)) from None
+        entries = {int(c["clip_id"]): ClipEntry(**c) for c in meta["clips"]}
+        out = cls(folder, meta["factory"], tuple(meta["joints"]), np.array(meta["twins"]),
+                  index, states, entries, meta.get("checksum", ""))
+        if out.ntotal != sum(e.count for e in entries.values()) or \
+                states.shape[0] != out.ntotal:
+            raise StoreError("the pose index files disagree with each other; rebuild it",
+                             file=str(folder))
+        return out

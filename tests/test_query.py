@@ -1,0 +1,142 @@
+"""Phrase queries on real clips: exact mode equals the brute-force scan, planted
+mirrors (re-timed too) and plain copies are found by the right query."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import bmsdb
+from bmsdb.compose import concatenate, retime
+from bmsdb.errors import ParameterError
+from bmsdb.index import PoseIndex
+from bmsdb.kinematics import mirror_permutation
+from bmsdb.motifs import analysis_frames
+from bmsdb.query import make_phrase, parse_tempo, search_phrase, tempo_grid
+from conftest import FIXTURES, LEVEL_WALKS, SHARED_CMU
+from naive_query import brute_force_hits
+
+
+def build_index(tmp_path, clips, factory="Flat"):
+    q, names = clips[0].states()
+    twins = mirror_permutation(clips[0].skeleton, names)
+    index = PoseIndex(tmp_path / "index", factory, names, twins)
+    if factory != "Flat":
+        sample = np.concatenate([c.states()[0][analysis_frames(c.frames, c.fps, 30)] for c in clips])
+        from bmsdb.spectra.metrics import embed
+        index.train(embed(sample, dtype=np.float32))
+    for clip_id, clip in enumerate(clips, start=1):
+        states, _ = clip.states()
+        index.add_clip(clip_id, clip.name, states[analysis_frames(clip.frames, clip.fps, 30)]
+                       .astype(np.float32), clip.fps, clip.frames)
+    return index, twins
+
+
+@pytest.fixture(scope="module")
+def planted():
+    """Real clips with a salsa phrase planted mirrored (at 0.8x, 1x, 1.25x) and
+    another planted plainly, between stretches of other real motion."""
+    salsa = bmsdb.read_clip(FIXTURES / "60_10.amc", fps=60)
+    phrase_a = salsa.slice(300, 420)     # 2 s, planted mirrored
+    phrase_b = salsa.slice(700, 820)     # 2 s, planted plainly
+    filler = [salsa.slice(0, 240), salsa.slice(480, 660), salsa.slice(900, 1100)]
+    clips = [salsa.slice(0, 1197)]
+    clips[0].name = "salsa"
+    layout = [("m1", phrase_a.mirrored(), 0), ("m2", retime(phrase_a.mirrored(), 0.8), 1),
+              ("m3", retime(phrase_a.mirrored(), 1.25), 2), ("p1", phrase_b, 0),
+              ("p2", phrase_b, 2)]
+    where = {}
+    for name, piece, k in layout:
+        before = filler[k]
+        clip = concatenate([before, piece, filler[(k + 1) % 3]], name=name)
+        clips.append(clip)
+        where[name] = (before.frames, before.frames + piece.frames)
+    return clips, where
+
+
+def test_exact_mode_equals_the_brute_force_scan(tmp_path, planted):
+    clips, _ = planted
+    index, twins = build_index(tmp_path, clips)
+    states, _ = clips[0].states()
+    for reflected, reversed_, tempo in ((False, False, (1, 1)), (True, False, (0.75, 1.33)),
+                                        (False, True, (1, 1)), (True, True, (0.9, 1.1))):
+        phrase = make_phrase(states, clips[0].fps, 300, 420, twins, reflected=reflected,
+                             reversed=reversed_, tempo=tempo, max_deg=30, top=20, own_clip=1)
+        fast = [h.to_dict() for h in search_phrase(phrase, index, exact=True)]
+        slow = [h.to_dict() for h in brute_force_hits(phrase, index)]
+        assert fast == slow and fast, (reflected, reversed_)
+
+
+def test_planted_mirrors_and_copies_are_found_by_the_right_query(tmp_path, planted):
+    clips, where = planted
+    index, twins = build_index(tmp_path, clips)
+    states, _ = clips[0].states()
+    names = {k + 1: c.name for k, c in enumerate(clips)}
+
+    def query(start, end, reflected):
+        phrase = make_phrase(states, clips[0].fps, start, end, twins, reflected=reflected,
+                             tempo=(0.75, 1.33), top=10, own_clip=1)
+        return search_phrase(phrase, index, exact=True)
+
+    mirrors = query(300, 420, reflected=True)
+    found = {h.clip for h in mirrors}
+    assert {"m1", "m2", "m3"} <= found
+    for h in mirrors:
+        if h.clip in ("m1", "m2", "m3"):
+            lo, hi = where[h.clip]
+            assert abs(h.start - lo) <= 3 and abs(h.end - hi) <= 4
+    tempo = {h.clip: h.tempo for h in mirrors}
+    assert abs(tempo["m2"] - 0.8) < 0.03 and abs(tempo["m3"] - 1.25) < 0.04
+    assert mirrors[0].clip in ("m1", "m2", "m3")
+    plain = query(700, 820, reflected=False)
+    assert {"p1", "p2"} <= {h.clip for h in plain} and plain[0].clip in ("p1", "p2")
+    assert not {"p1", "p2"} & {h.clip for h in mirrors[:3]}
+    assert not {"m1", "m2", "m3"} & {h.clip for h in plain[:2]}
+    # the query's own place is never a hit
+    assert not any(h.clip_id == 1 and h.start < 420 and 300 < h.end for h in mirrors + plain)
+
+
+def test_approximate_mode_finds_the_planted_mirrors(tmp_path, planted):
+    clips, _ = planted
+    index, twins = build_index(tmp_path, clips, factory="IVF16,Flat")
+    index.nprobe = 4
+    states, _ = clips[0].states()
+    phrase = make_phrase(states, clips[0].fps, 300, 420, twins, reflected=True,
+                         tempo=(0.75, 1.33), top=10, own_clip=1)
+    approx = {h.clip for h in search_phrase(phrase, index, exact=False)}
+    assert {"m1", "m2", "m3"} <= approx
+
+
+@pytest.mark.skipif(not SHARED_CMU.is_dir(), reason="shared CMU folder is absent")
+def test_a_reflected_step_finds_the_other_foot(tmp_path):
+    walks = [bmsdb.read_clip(SHARED_CMU / f"{n}.amc") for n in LEVEL_WALKS]
+    index, twins = build_index(tmp_path, walks)
+    w = walks[LEVEL_WALKS.index("07_01")]
+    states, _ = w.states()
+    stride = 130                                           # 07_01: 1.08 s
+    phrase = make_phrase(states, w.fps, 20, 20 + stride // 2, twins, reflected=True, top=10,
+                         own_clip=LEVEL_WALKS.index("07_01") + 1)
+    hits = search_phrase(phrase, index, exact=True)
+    own = [h for h in hits if h.clip == "07_01"]
+    # the other foot steps half a stride later (or earlier), never on the same foot
+    assert own and all(abs(((h.start - 20) / stride) % 1.0 - 0.5) < 0.12 for h in own)
+    assert len({h.clip for h in hits}) >= 3                 # other walkers too
+    plain = search_phrase(make_phrase(states, w.fps, 20, 20 + stride // 2, twins, top=10,
+                                      own_clip=phrase.own_clip), index)
+    own_plain = [h for h in plain if h.clip == "07_01"]
+    assert own_plain and all(abs(((h.start - 20) / stride + 0.5) % 1.0 - 0.5) < 0.12
+                             for h in own_plain)
+
+
+def test_parameters():
+    assert parse_tempo("0.75-1.33") == (0.75, 1.33) and parse_tempo("1") == (1.0, 1.0)
+    grid = tempo_grid(0.75, 1.33, 2.0)
+    assert grid[0] == pytest.approx(0.75) and grid[-1] == pytest.approx(1.33)
+    with pytest.raises(ParameterError):
+        parse_tempo("fast")
+    with pytest.raises(ParameterError):
+        tempo_grid(1.5, 1.0, 2.0)
+    states = np.tile(np.array([1.0, 0, 0, 0]), (100, 15, 1))
+    with pytest.raises(ParameterError):
+        make_phrase(states, 120, 50, 40, np.arange(15))
+    with pytest.raises(ParameterError):
+        make_phrase(states, 120, 0, 2, np.arange(15))
