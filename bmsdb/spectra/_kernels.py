@@ -1,0 +1,68 @@
+"""Compiled kernels for the paper metric (numba).
+
+``1 − |q·p|`` has no matrix-product form (the ``|·|`` sits inside the joint sum),
+so it gets a blocked kernel: rows of A in parallel blocks, columns of B in blocks
+that stay in cache while a row block uses them, and an inner loop over columns
+that LLVM vectorises. Two details keep it vectorised: B is laid out (J, 4, M) so
+the inner loop reads contiguous columns from a single base array, and the inner
+loop runs over unsigned indices (numba's wraparound test for a possibly negative
+signed index defeats the vectoriser).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange, uint64
+
+ROW_BLOCK = 64      # rows of A per parallel work item
+COLUMN_BLOCK = 1024  # columns of B kept in cache: J·4·1024 values (240 KB at J = 15, f32)
+
+
+@njit(fastmath=True, cache=True, nogil=True)
+def _add_abs_dots(row, b, k, j0, j1, a0, a1, a2, a3, wk):  # pragma: no cover - compiled
+    for j in range(uint64(j0), uint64(j1)):
+        row[j] += wk * abs(a0 * b[k, 0, j] + a1 * b[k, 1, j] + a2 * b[k, 2, j] + a3 * b[k, 3, j])
+
+
+@njit(parallel=True, fastmath=True, cache=True, nogil=True)
+def paper_similarity(a, sides, w, out):  # pragma: no cover - compiled
+    """out[s, i, j] = Σ_k w[k]·|a[i, k]·sides[s, k, :, j]|, the paper metric's Z.
+
+    a (N, J, 4) C-contiguous; sides (S, J, 4, M): B and, for Z*, the mirrored B,
+    transposed; w (J,) normalised; out (S, N, M), written whole. One dtype throughout
+    (float32 accumulates in float32: error ~1e-7).
+    """
+    n, n_joints = a.shape[0], a.shape[1]
+    n_sides, m = sides.shape[0], sides.shape[3]
+    n_row_blocks = (n + ROW_BLOCK - 1) // ROW_BLOCK
+    for rb in prange(n_row_blocks):
+        i0 = rb * ROW_BLOCK
+        i1 = min(n, i0 + ROW_BLOCK)
+        for j0 in range(0, m, COLUMN_BLOCK):
+            j1 = min(m, j0 + COLUMN_BLOCK)
+            for s in range(n_sides):
+                b = sides[s]
+                for i in range(i0, i1):
+                    row = out[s, i]
+                    row[j0:j1] = 0.0
+                    for k in range(n_joints):
+                        _add_abs_dots(row, b, k, j0, j1, a[i, k, 0], a[i, k, 1],
+                                      a[i, k, 2], a[i, k, 3], w[k])
+
+
+@njit(parallel=True, fastmath=True, cache=True, nogil=True)
+def lag_similarity_sums(a, b, w, max_lag, squared, out):  # pragma: no cover - compiled
+    """out[k] = Σ_i sim(a[i], b[i + k]) for k = 0..max_lag: sums along the k-th
+    upper diagonal of the similarity of A and B, without the matrix.
+    sim = Σ_j w[j]·|a·b| (paper) or Σ_j w[j]·(a·b)² (``squared``, chordal).
+    a, b (N, J, 4) float64; out (max_lag + 1,) float64."""
+    n, n_joints = a.shape[0], a.shape[1]
+    for k in prange(max_lag + 1):
+        total = 0.0
+        for i in range(n - k):
+            s = 0.0
+            for j in range(n_joints):
+                d = (a[i, j, 0] * b[i + k, j, 0] + a[i, j, 1] * b[i + k, j, 1]
+                     + a[i, j, 2] * b[i + k, j, 2] + a[i, j, 3] * b[i + k, j, 3])
+                s += w[j] * (d * d if squared else abs(d))
+            total += s
+        out[k] = total

@@ -1,0 +1,96 @@
+"""``bmsdb spectrum``: the bilateral motion spectrum of a clip (or two) as a PNG,
+and optionally its raw arrays as an .npz."""
+from __future__ import annotations
+
+from enum import Enum
+from typing import Optional
+
+import typer
+
+from bmsdb.clip import load_clip
+from bmsdb.picture import DEFAULT_THETA_MAX, MAX_SIDE, clip_picture, spectra_picture
+from bmsdb.spectra import MAX_DIRECT_VALUES, clip_spectra
+
+from ..main import store_of
+from ..output import print_fields, print_json
+
+
+class Metric(str, Enum):
+    paper = "paper"
+    chordal = "chordal"
+
+
+class View(str, Enum):
+    square = "square"
+    triangle = "triangle"
+
+
+HELP = (
+    "Draw the bilateral motion spectrum of CLIP: Z (how each moment resembles every other) "
+    "in red, Z* (how it resembles every mirrored moment) in cyan, white where both are high. "
+    "With --vs, the cross-spectra of CLIP (rows) against CLIP2 (columns): Z_AB and Z*_AB, "
+    "CLIP against the mirror image of CLIP2.\n\n"
+    "Brightness is linear in the equivalent angle: 0° (identical) is full brightness, "
+    "--theta-max degrees and beyond are black. The map is drawn as a legend and stored in "
+    "the PNG's text metadata (key 'bmsdb').\n\n"
+    f"Any length: a spectrum of more than {MAX_SIDE} frames a side is decimated (each pixel "
+    "the mean of a block of frames) and computed in tiles, in bounded memory (under 40 MB "
+    "+ 3 KB per frame). --npz also writes the whole raw arrays Z and Zs (float64) with fps, "
+    f"frames and the parameters; it refuses spectra of more than {MAX_DIRECT_VALUES:,} "
+    "values per array (6000 × 6000 frames, 288 MB each): for longer clips use the PNG, or "
+    "bmsdb.spectra.spectrum_tiles from Python.")
+
+
+def register(app: typer.Typer) -> None:
+    @app.command(help=HELP)
+    def spectrum(
+        ctx: typer.Context,
+        clip: str = typer.Argument(..., help="AMC file or archive clip name."),
+        out: str = typer.Option(..., "-o", "--out", help="PNG file to write."),
+        vs: Optional[str] = typer.Option(None, "--vs", metavar="CLIP2",
+                                         help="Second clip: draw the cross-spectra."),
+        metric: Metric = typer.Option(Metric.paper, "--metric",
+                                      help="paper: 1 - |q·p|; chordal: 1 - (q·p)²."),
+        joints: str = typer.Option("paper", "--joints", metavar="SET",
+                                   help="Joint set: paper (15), all, spine, legs, arms."),
+        root: str = typer.Option("heading-free", "--root", metavar="MODE",
+                                 help="Root: heading-free, full, none."),
+        view: View = typer.Option(View.square, "--view",
+                                  help="square, or triangle (upper triangle turned 45°, "
+                                       "time along the bottom; one clip only)."),
+        theta_max: float = typer.Option(DEFAULT_THETA_MAX, "--theta-max", metavar="DEG",
+                                        help="Equivalent angle drawn black."),
+        npz: Optional[str] = typer.Option(None, "--npz", metavar="OUT.npz",
+                                          help="Also write Z, Zs, fps, frames, parameters."),
+        asf: Optional[str] = typer.Option(None, "--asf", help="ASF of CLIP "
+                                          "(default: found beside the AMC)."),
+        vs_asf: Optional[str] = typer.Option(None, "--vs-asf", help="ASF of CLIP2."),
+        fps: Optional[float] = typer.Option(None, "--fps",
+                                            help="Frame rate (default: metadata, else 120)."),
+        json: bool = typer.Option(False, "--json", help="Print a JSON summary."),
+    ):
+        store = store_of(ctx)
+        clip_a = load_clip(clip, asf=asf, fps=fps, store=store)
+        clip_b = None if vs is None else load_clip(vs, asf=vs_asf, fps=fps, store=store)
+        options = dict(metric=metric.value, joints=joints, root=root)
+        if npz is not None:
+            spectra = clip_spectra(clip_a, clip_b, **options)
+            picture = spectra_picture(spectra, view=view.value, theta_max=theta_max)
+        else:
+            picture = clip_picture(clip_a, clip_b, view=view.value, theta_max=theta_max,
+                                   **options)
+        picture.save(out)
+        if npz is not None:
+            spectra.save_npz(npz)
+        meta = picture.metadata
+        summary = {"png": out, "npz": npz, "clip": meta["clip"], "vs": meta["vs"],
+                   "frames": meta["frames"], "fps": meta["fps"],
+                   "vs_frames": meta["vs_frames"] if vs else None,
+                   "vs_fps": meta["vs_fps"] if vs else None,
+                   "metric": meta["metric"], "joints": meta["joints"],
+                   "root": meta["root"], "view": meta["view"],
+                   "frames_per_pixel": meta["block"], "contrast": meta["contrast_text"]}
+        if json:
+            print_json(summary)
+        else:
+            print_fields([(k, v) for k, v in summary.items() if v is not None])
