@@ -23,7 +23,7 @@ app = typer.Typer(
 )
 
 #: Each module in cli/commands/ defines ``register(app)``; add new ones here.
-COMMAND_MODULES = ("clipinfo", "spectrum")
+COMMAND_MODULES = ("clipinfo", "archive", "spectrum")
 
 
 @app.callback()

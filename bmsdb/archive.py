@@ -1,0 +1,571 @@
+"""The archive: HDF5 clip files and the SQL catalogue (later the index), composed.
+
+::
+
+    archive = Archive.init("bmsdb-archive")                # or Archive.open(...)
+    report = archive.ingest(["mocap/"], meta="cmu-mocap-index.tsv", workers=2)
+    clip = archive.load_clip("07_01")                      # exactly as ingested
+    archive.put_derived(clip, "spectrum-summary", {"joints": "paper"}, {"band": band})
+
+Ingest runs in two roles. Workers (processes, or any
+``concurrent.futures.Executor`` such as a Dask client's) read an AMC file,
+compute the quaternions and write a complete HDF5 file under a temporary name.
+The driver alone touches the catalogue: for each finished file, in input order,
+it renames the file into ``clips/`` and then commits its row. A crash between the
+two leaves a file without a row, which ``check --repair`` adopts, and never a row
+without its file.
+"""
+from __future__ import annotations
+
+import hashlib
+import multiprocessing
+import os
+from collections import deque
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from datetime import timezone
+from pathlib import Path
+from typing import Callable, Iterable
+
+from sqlalchemy import delete, select
+from sqlalchemy.exc import SQLAlchemyError
+
+from . import __version__
+from .clip import Clip, find_asf, frame_rate_for
+from .errors import AmcError, AsfError, BmsdbError, NotFoundError, StoreError
+from .io._text import decode_text, read_bytes
+from .io.amc import parse_amc
+from .io.asf import parse_asf
+from .io.metadata import ID_COLUMNS, read_metadata_sheet
+from .store import migrate
+from .store.catalogue import Catalogue, database_error, describe_url, enable_wal
+from .store.check import CheckReport, check_archive
+from .store.folder import ArchiveFolder
+from .store.hdf5 import (QUATERNION_STORAGE, ClipFile, publish, put_derived, sha256_text,
+                         write_clip_file)
+from .store.models import Clip as ClipRow
+
+#: progress(done, total, item): called by long operations after each step.
+Progress = Callable[[int, int, str], None]
+CREATED_BY = f"bmsdb {__version__}"
+#: Sheet columns that are not kept as metadata: the id, and the frame rate (a column).
+_NOT_METADATA = {"framerate"}
+
+
+# ---- ingest: what one file needs, what it gave -----------------------------
+@dataclass(frozen=True)
+class IngestJob:
+    """One AMC file to convert (sent to a worker process, so plain data only)."""
+
+    amc_path: str
+    source: str  # the absolute path, recorded as provenance
+    name: str
+    asf_path: str
+    fps: float
+    metadata: dict
+    temp_path: str
+    quaternions: str
+
+
+@dataclass
+class IngestReport:
+    """What an ingest did. ``committed`` is False when ``strict`` refused the batch
+    (then nothing in the archive changed)."""
+
+    files: int = 0
+    ingested: list[dict] = field(default_factory=list)
+    skipped: list[dict] = field(default_factory=list)
+    failed: list[dict] = field(default_factory=list)
+    strict: bool = False
+    committed: bool = True
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+    def to_dict(self) -> dict:
+        return {"ok": self.ok, "committed": self.committed, "strict": self.strict,
+                "files": self.files, "ingested": self.ingested, "skipped": self.skipped,
+                "failed": self.failed}
+
+
+def failure(file, exc: BaseException, clip: str | None = None) -> dict:
+    """A failed file as plain data: file, line, reason."""
+    if isinstance(exc, BmsdbError):
+        return {"file": os.fspath(file), "line": exc.line, "clip": exc.clip or clip,
+                "error": type(exc).__name__, "message": exc.message}
+    return {"file": os.fspath(file), "line": None, "clip": clip,
+            "error": type(exc).__name__, "message": f"internal error: {exc}"}
+
+
+# ---- the worker side ---------------------------------------------------------------
+_SKELETONS: dict = {}
+
+
+def _skeleton(asf_path: str):
+    """(Skeleton, ASF text, its sha256), parsed once per process and file version."""
+    st = os.stat(asf_path)
+    key = (os.path.abspath(asf_path), st.st_size, st.st_mtime_ns)
+    if key not in _SKELETONS:
+        text = decode_text(read_bytes(asf_path, "ASF", AsfError), asf_path, "ASF", AsfError)
+        name = Path(asf_path).stem
+        if len(_SKELETONS) > 64:
+            _SKELETONS.clear()
+        _SKELETONS[key] = (parse_asf(text, path=asf_path, name=name), text, sha256_text(text))
+    return _SKELETONS[key]
+
+
+def prepare_clip_file(job: IngestJob) -> dict:
+    """Worker: read one AMC file, write its complete HDF5 file at ``job.temp_path``.
+    Returns plain data (errors too: exceptions do not cross processes well)."""
+    try:
+        try:
+            skeleton, asf_text, asf_sha = _skeleton(job.asf_path)
+        except FileNotFoundError:
+            raise NotFoundError("no such ASF file", file=job.asf_path) from None
+        data = read_bytes(job.amc_path, "AMC", AmcError)
+        motion = parse_amc(data, skeleton, path=job.amc_path)
+        clip = Clip(job.name, skeleton, motion, job.fps, source=job.source,
+                    metadata=job.metadata)
+        content = hashlib.sha256(data).hexdigest()
+        payload = write_clip_file(job.temp_path, clip, asf_text=asf_text,
+                                  content_sha256=content, quaternions=job.quaternions,
+                                  created_by=CREATED_BY)
+    except BaseException as exc:
+        _unlink(job.temp_path)
+        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise
+        return {"ok": False, "failure": failure(job.amc_path, exc, job.name)}
+    return {"ok": True, "content_sha256": content, "payload_sha256": payload,
+            "fps": clip.fps, "frames": clip.frames, "skeleton_name": skeleton.name,
+            "asf_text": asf_text, "asf_sha256": asf_sha, "bone_names": list(skeleton.names)}
+
+
+class _InlineExecutor(Executor):
+    """Runs each job on submit, in this process: ingest with one worker."""
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        future: Future = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller via the future
+            future.set_exception(exc)
+        return future
+
+
+@contextmanager
+def _executor(workers: int, executor: Executor | None):
+    if executor is not None:
+        yield executor
+    elif workers > 1:
+        # forkserver: workers start clean (no inherited HDF5 state, locks or
+        # database connections) and open their files after starting.
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(["bmsdb.archive", "bmsdb.io._amc_scan"])
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            yield pool
+    else:
+        yield _InlineExecutor()
+
+
+def _in_order(executor: Executor, jobs: list[IngestJob], window: int):
+    """(job, result) in job order, keeping at most ``window`` jobs in flight."""
+    pending: deque = deque()
+    queue = iter(jobs)
+
+    def submit_next() -> None:
+        job = next(queue, None)
+        if job is None:
+            return
+        try:
+            future = executor.submit(prepare_clip_file, job)
+        except Exception as exc:  # a broken pool refuses new work: this job fails
+            future = Future()
+            future.set_exception(exc)
+        pending.append((job, future))
+
+    for _ in range(max(1, window)):
+        submit_next()
+    try:
+        while pending:
+            job, future = pending.popleft()
+            try:
+                result = future.result()
+            except Exception as exc:  # a worker died, or could not run the job
+                _unlink(job.temp_path)
+                result = {"ok": False, "failure": failure(job.amc_path, exc, job.name)}
+            submit_next()
+            yield job, result
+    finally:
+        for job, future in pending:  # interrupted: what is not yet done, is debris
+            future.cancel()
+
+
+# ---- finding the input ---------------------------------------------------------
+def find_amc_files(paths: Iterable) -> list[Path]:
+    """AMC files named, or found under folders (recursively, ``*.amc`` in any case)."""
+    found: dict[Path, None] = {}
+    given = [Path(p) for p in ([paths] if isinstance(paths, (str, os.PathLike)) else paths)]
+    for path in given:
+        if path.is_dir():
+            for p in sorted(path.rglob("*")):
+                if p.suffix.lower() == ".amc" and p.is_file():
+                    found.setdefault(p, None)
+        elif path.is_file():
+            found.setdefault(path, None)
+        else:
+            raise NotFoundError("no such file or folder", file=path)
+    if not found:
+        where = ", ".join(os.fspath(p) for p in given) or "(nothing given)"
+        raise NotFoundError(f"no AMC files (*.amc) to ingest in {where}")
+    return list(found)
+
+
+def _sheet_metadata(name: str, row: dict) -> dict:
+    return {k: v for k, v in row.items()
+            if k not in _NOT_METADATA and not (k in ID_COLUMNS and v == name)}
+
+
+# ---- the archive -------------------------------------------------------------------
+class Archive:
+    """An archive folder and its catalogue. Make one with :meth:`init` or
+    :meth:`open`; close it (or use ``with``) to release the database."""
+
+    def __init__(self, folder: ArchiveFolder, catalogue: Catalogue):
+        self.folder = folder
+        self.catalogue = catalogue
+        self._skeletons: dict = {}
+
+    # ---- opening ---------------------------------------------------------------
+    @classmethod
+    def exists(cls, store) -> bool:
+        return store is not None and ArchiveFolder.exists(store)
+
+    @classmethod
+    def init(cls, store, db_url: str | None = None, quaternions: str = "float64") -> "Archive":
+        """Create an archive at ``store`` (or bring an existing one's catalogue
+        schema up to date). ``db_url`` None: SQLite in the folder; else a
+        PostgreSQL URL for a shared catalogue, recorded in ``archive.json``."""
+        if ArchiveFolder.exists(store):
+            folder = ArchiveFolder.load(store)
+            if db_url and db_url != folder.config.get("catalogue"):
+                raise StoreError("this archive already has a catalogue at "
+                                 f"{describe_url(folder.catalogue_url)}", file=store)
+            archive = cls(folder, Catalogue(folder.catalogue_url))
+            archive._migrate()
+            archive._check_identity()
+            return archive
+        folder = ArchiveFolder.prepare(store, db_url, quaternions, CREATED_BY)
+        catalogue = Catalogue(folder.catalogue_url)
+        try:
+            archive = cls(folder, catalogue)
+            archive._migrate()
+            owner = catalogue.get_info("archive_id")
+            if owner is not None and db_url is not None:
+                raise StoreError(f"the database {describe_url(db_url)} already holds the "
+                                 f"catalogue of another archive (id {owner})", file=store)
+            if owner is not None:  # our own SQLite file, from an init that died
+                folder.config["archive_id"] = owner
+            else:
+                catalogue.set_info("archive_id", folder.archive_id)
+            folder.write_config()
+        except BaseException:
+            catalogue.close()
+            raise
+        return archive
+
+    @classmethod
+    def open(cls, store) -> "Archive":
+        folder = ArchiveFolder.load(store)
+        archive = cls(folder, Catalogue(folder.catalogue_url))
+        try:
+            migrate.require_current(archive.catalogue.engine)
+            archive._check_identity()
+        except SQLAlchemyError as exc:
+            archive.close()
+            raise database_error(exc) from None
+        except BaseException:
+            archive.close()
+            raise
+        return archive
+
+    def _migrate(self) -> None:
+        try:
+            enable_wal(self.catalogue.engine)
+            migrate.upgrade(self.catalogue.engine)
+        except SQLAlchemyError as exc:
+            raise database_error(exc) from None
+
+    def _check_identity(self) -> None:
+        owner = self.catalogue.get_info("archive_id")
+        if owner != self.folder.archive_id:
+            raise StoreError(f"the catalogue at {describe_url(self.catalogue.url)} belongs to "
+                             f"archive {owner}, not to this folder's {self.folder.archive_id}",
+                             file=self.folder.root)
+
+    def close(self) -> None:
+        self.catalogue.close()
+
+    def __enter__(self) -> "Archive":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def root(self) -> Path:
+        return self.folder.root
+
+    def info(self) -> dict:
+        return {"archive": os.fspath(self.root), "archive_id": self.folder.archive_id,
+                "catalogue": describe_url(self.catalogue.url),
+                "schema_revision": migrate.current_revision(self.catalogue.engine),
+                "quaternions": self.folder.quaternions,
+                "clips": self.catalogue.count_clips()}
+
+    # ---- ingest ------------------------------------------------------------------
+    def ingest(self, paths, *, asf=None, fps: float | None = None, meta=None,
+               workers: int = 1, executor: Executor | None = None, strict: bool = False,
+               progress: Progress | None = None) -> IngestReport:
+        """Ingest AMC files and folders. ``asf``: one skeleton for all (default:
+        found by CMU naming); ``fps``: one frame rate for all (default: the
+        sheet's ``framerate``, else 120); ``meta``: a metadata sheet (path or
+        parsed) whose other columns become metadata. ``workers`` > 1 uses that
+        many processes; ``executor`` any Executor instead (e.g. Dask's).
+        Files already archived (same bytes) are skipped; bad files are reported
+        in the result and the rest ingested, unless ``strict``, which makes the
+        batch all or nothing."""
+        files = find_amc_files(paths)
+        sheet = read_metadata_sheet(meta) if isinstance(meta, (str, os.PathLike)) else meta
+        report = IngestReport(files=len(files), strict=strict)
+        with self.folder.write_lock("ingest"):
+            jobs = self._plan(files, asf, fps, sheet or {}, report)
+            total = len(files)
+            done = len(report.skipped) + len(report.failed)
+            # enough jobs in flight to keep every worker busy while the driver commits
+            window = 4 * max(1, workers) if executor is not None else (
+                2 * workers if workers > 1 else 1)
+            ready: list[tuple[IngestJob, dict]] = []
+            with _executor(workers, executor) as pool:
+                for job, result in _in_order(pool, jobs, window):
+                    if not result["ok"]:
+                        report.failed.append(result["failure"])
+                    elif strict:
+                        ready.append((job, result))
+                    else:
+                        self._commit([(job, result)], report)
+                    done += 1
+                    if progress:
+                        progress(done, total, job.amc_path)
+            if strict:
+                if report.failed:
+                    for job, _ in ready:
+                        _unlink(job.temp_path)
+                    report.committed = False
+                else:
+                    self._commit(ready, report)
+        return report
+
+    def _plan(self, files, asf, fps, sheet: dict, report: IngestReport) -> list[IngestJob]:
+        """Jobs for the files that are new; the rest go into the report."""
+        known = self.catalogue.known_contents()
+        with self.catalogue.session() as s:
+            names = set(s.scalars(select(ClipRow.name)))
+        seen_contents: dict[str, str] = {}
+        seen_names: dict[str, str] = {}
+        jobs = []
+        for path in files:
+            name = path.stem
+            try:
+                content = hashlib.sha256(read_bytes(path, "AMC", AmcError)).hexdigest()
+                if content in known or content in seen_contents:
+                    report.skipped.append({
+                        "file": os.fspath(path), "clip": known.get(content) or name,
+                        "reason": f"the same content is already archived as "
+                                  f"{known.get(content) or seen_contents[content]!r}"})
+                    continue
+                if name in names:
+                    raise StoreError(f"a different clip named {name!r} is already archived; "
+                                     "remove it first (bmsdb rm) to replace it", file=path)
+                if name in seen_names:
+                    raise StoreError(f"clip name {name!r} also comes from "
+                                     f"{seen_names[name]} in this batch", file=path)
+                asf_path = os.fspath(asf) if asf is not None else os.fspath(find_asf(path))
+                row = dict(sheet.get(name) or {})
+                rate = frame_rate_for(name, fps, sheet)
+            except BmsdbError as exc:
+                report.failed.append(failure(path, exc, name))
+                continue
+            seen_contents[content] = name
+            seen_names[name] = os.fspath(path)
+            jobs.append(IngestJob(amc_path=os.fspath(path), source=os.path.abspath(path),
+                                  name=name, asf_path=asf_path,
+                                  fps=rate, metadata=_sheet_metadata(name, row),
+                                  temp_path=os.fspath(self.folder.new_temp_path()),
+                                  quaternions=self.folder.quaternions))
+        return jobs
+
+    def _commit(self, batch: list[tuple[IngestJob, dict]], report: IngestReport) -> None:
+        """Publish the files of ``batch`` and commit their rows in one transaction.
+        Files first: a crash in between leaves adoptable files, never rows without
+        files."""
+        published: list[Path] = []
+        added: list[dict] = []
+        try:
+            with self.catalogue.session() as s:
+                for job, result in batch:
+                    relpath = self.folder.clip_relpath(job.name)
+                    if s.scalar(select(ClipRow.id).where(ClipRow.h5_path == relpath)):
+                        raise StoreError(f"the file name {relpath} is taken by another clip",
+                                         file=job.amc_path, clip=job.name)
+                    skeleton = self.catalogue.skeleton_for(
+                        s, result["skeleton_name"], result["asf_text"], result["asf_sha256"],
+                        result["bone_names"])
+                    target = self.folder.path_of(relpath)
+                    publish(job.temp_path, target)
+                    published.append(target)
+                    row = self.catalogue.add_clip(
+                        s, name=job.name, content_sha256=result["content_sha256"],
+                        payload_sha256=result["payload_sha256"], fps=result["fps"],
+                        frames=result["frames"], source=job.source, h5_path=relpath,
+                        metadata=job.metadata, skeleton=skeleton)
+                    added.append({"clip": job.name, "id": row.id, "file": job.amc_path,
+                                  "frames": row.frames, "fps": row.fps})
+                s.commit()
+        except (BmsdbError, SQLAlchemyError, OSError) as exc:
+            for job, _ in batch:
+                _unlink(job.temp_path)
+            for path in published:  # never committed: take them back
+                _unlink(path)
+            if isinstance(exc, SQLAlchemyError):
+                exc = database_error(exc)
+            elif isinstance(exc, OSError):
+                exc = StoreError(f"cannot publish the clip file: {exc.strerror}")
+            for job, _ in batch:
+                report.failed.append(failure(job.amc_path, exc, job.name))
+            return
+        report.ingested.extend(added)
+
+    # ---- reading --------------------------------------------------------------------
+    def _row(self, name: str) -> ClipRow:
+        with self.catalogue.session() as s:
+            return self.catalogue.require_clip(s, name)
+
+    def clip_path(self, name: str) -> Path:
+        """The HDF5 file of a clip."""
+        return self.folder.path_of(self._row(name).h5_path)
+
+    def load_clip(self, name: str) -> Clip:
+        """A clip exactly as ingested (values, quaternions, translation, metadata),
+        after checking its file against the catalogue's hash."""
+        row = self._row(name)
+        path = self.folder.path_of(row.h5_path)
+        if not path.is_file():
+            raise StoreError("the clip's HDF5 file is missing: run `bmsdb check --repair` "
+                             "and ingest it again", file=path, clip=name)
+        with ClipFile(path) as f:
+            if f.recorded_payload_sha256 != row.payload_sha256:
+                raise StoreError("the clip file does not match its catalogue row: "
+                                 "run `bmsdb check`", file=path, clip=name)
+            skeleton = self._skeletons.get(f.asf_sha256)
+            if skeleton is None:
+                skeleton = self._skeletons[f.asf_sha256] = f.read_skeleton()
+            return f.to_clip(skeleton=skeleton)
+
+    def list_clips(self, where: list[tuple[str, str]] | None = None) -> list[dict]:
+        """Catalogue rows as plain data, filtered by ``(key, value)`` pairs."""
+        return [_clip_dict(row) for row in self.catalogue.list_clips(where)]
+
+    def describe(self, name: str) -> dict:
+        """Everything the archive knows about a clip (``bmsdb show``)."""
+        row = self._row(name)
+        out = _clip_dict(row)
+        path = self.folder.path_of(row.h5_path)
+        out.update({"content_sha256": row.content_sha256, "payload_sha256": row.payload_sha256,
+                    "h5_path": row.h5_path, "ingested_at": _utc(row.ingested_at).isoformat(),
+                    "h5_bytes": path.stat().st_size if path.is_file() else None})
+        if path.is_file():
+            with ClipFile(path) as f:
+                out.update({"bones": list(f.bone_names), "angle_unit": f.read_motion().angle_unit,
+                            "quaternions": f.quaternion_storage,
+                            "derived": f.derived_entries()})
+        return out
+
+    def export(self, name: str, out, mirrored: bool = False) -> Clip:
+        """Write a clip (or its mirror image) as an AMC file."""
+        clip = self.load_clip(name)
+        if mirrored:
+            clip = clip.mirrored()
+        clip.write_amc(out)
+        return clip
+
+    # ---- changing ------------------------------------------------------------------
+    def remove(self, name: str) -> dict:
+        """Remove a clip: its row, rows that refer to it, and its file."""
+        with self.folder.write_lock("rm"), self.folder.derived_lock():
+            row = self._row(name)
+            path = self.folder.path_of(row.h5_path)
+            trash = self.folder.new_temp_path("removed")
+            # Move the file aside first: a crash then leaves a row without a file
+            # and a temp file, which `check --repair` resolves as this removal.
+            had_file = path.is_file()
+            if had_file:
+                os.replace(path, trash)
+            try:
+                with self.catalogue.session() as s:
+                    s.execute(delete(ClipRow).where(ClipRow.id == row.id))
+                    s.commit()
+            except BaseException:
+                if had_file:
+                    os.replace(trash, path)
+                raise
+            _unlink(trash)
+        return {"clip": name, "id": row.id, "h5_path": row.h5_path, "had_file": had_file}
+
+    def check(self, repair: bool = False, progress: Progress | None = None) -> CheckReport:
+        """Whether catalogue and files agree (see :mod:`bmsdb.store.check`);
+        ``repair`` fixes what is safe and says what it did."""
+        if not repair:
+            return check_archive(self.folder, self.catalogue, repair=False, progress=progress)
+        with self.folder.write_lock("check --repair"), self.folder.derived_lock():
+            return check_archive(self.folder, self.catalogue, repair=True, progress=progress)
+
+    # ---- derived data (a cache, keyed by the parameters that made it) -----------
+    def put_derived(self, clip, kind: str, params: dict, arrays: dict) -> None:
+        """Store arrays derived from a clip (spectra summaries, motif results),
+        replacing an entry of the same kind and parameters."""
+        name = clip.name if isinstance(clip, Clip) else clip
+        with self.folder.derived_lock():
+            path = self.clip_path(name)
+            put_derived(path, self.folder.new_temp_path("derived"), kind, params, arrays)
+
+    def get_derived(self, clip, kind: str, params: dict) -> dict | None:
+        """The arrays stored by :meth:`put_derived` for these parameters, or None."""
+        name = clip.name if isinstance(clip, Clip) else clip
+        with ClipFile(self.clip_path(name)) as f:
+            return f.derived(kind, params)
+
+
+def _clip_dict(row: ClipRow) -> dict:
+    return {"id": row.id, "name": row.name,
+            "subject": row.subject.name if row.subject else None,
+            "fps": row.fps, "frames": row.frames, "duration_s": round(row.duration, 6),
+            "skeleton": row.skeleton.name, "source": row.source_path,
+            "metadata": dict(row.extra or {})}
+
+
+def _utc(moment):
+    """SQLite gives back naive datetimes; every stored one is UTC."""
+    return moment if moment.tzinfo else moment.replace(tzinfo=timezone.utc)
+
+
+def _unlink(path) -> None:
+    try:
+        os.unlink(path)
+    except FileNotFoundError:
+        pass
+
+
+__all__ = ["Archive", "IngestReport", "IngestJob", "find_amc_files", "prepare_clip_file",
+           "QUATERNION_STORAGE"]
