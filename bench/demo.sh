@@ -15,3 +15,15 @@ echo
 echo "== mirror image of the walk 07_01 =="
 "$BIN/bmsdb" mirror fixtures/cmu/07_01.amc -o "$OUT/07_01-mirror.amc"
 "$BIN/bmsdb" info "$OUT/07_01-mirror.amc" --asf fixtures/cmu/07.asf
+echo
+echo "== bilateral motion spectra of the bundled clips (Z red, Z* cyan) =="
+for amc in fixtures/cmu/*.amc; do
+  stem=$(basename "$amc" .amc)
+  "$BIN/bmsdb" spectrum "$amc" -o "$OUT/$stem-spectrum.png" --json > /dev/null
+  "$BIN/bmsdb" spectrum "$amc" --view triangle -o "$OUT/$stem-triangle.png" --json > /dev/null
+  echo "$stem: $OUT/$stem-spectrum.png (square), $OUT/$stem-triangle.png (triangle, time along the bottom)"
+done
+"$BIN/bmsdb" spectrum fixtures/cmu/07_01.amc --vs "$OUT/07_01-mirror.amc" --vs-asf fixtures/cmu/07.asf \
+  -o "$OUT/07_01-vs-mirror.png" --json > /dev/null
+echo "07_01 against its mirror image: $OUT/07_01-vs-mirror.png (Z and Z* trade colours)"
+echo "brightness = 1 - theta/30°, theta the equivalent angle; the legend is on each image and the map in its PNG text"
