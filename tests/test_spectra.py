@@ -287,36 +287,39 @@ def test_no_stride_in_a_clip_that_does_not_repeat():
 def test_rapidity_is_the_frame_to_frame_distance_times_fps(walk):
     q, _ = walk.states()
     step = sp.frame_distances(q[1:], q[:-1])
-    r = sp.rapidity(q, walk.fps, unit="D/s")
+    r = sp.rapidity(q, walk.fps)  # paper eq. 17: D per second
     assert r.shape == (walk.frames,)
     np.testing.assert_allclose(r[1:], step * walk.fps, rtol=1e-12)
     assert r[0] == r[1]
-    deg = sp.rapidity(q, walk.fps)
+    deg = sp.rapidity(q, walk.fps, unit="deg/s")
     np.testing.assert_allclose(deg[1:], sp.equivalent_angle(step) * walk.fps, rtol=1e-12)
     assert 50 < np.median(deg) < 200  # a walk turns the body ~100°/s
-    np.testing.assert_allclose(sp.clip_rapidity(walk), deg)
+    np.testing.assert_allclose(sp.clip_rapidity(walk, unit="deg/s"), deg)
+    np.testing.assert_allclose(sp.rapidity(q[::2], walk.fps / 2), sp.rapidity(q[::2], 60.0))
 
 
 def test_stillness_of_a_held_pose_and_none_in_a_walk(walk):
     q, _ = walk.states()
-    assert sp.stillness_intervals(sp.rapidity(q, walk.fps), walk.fps).shape == (0, 2)
+    assert sp.stillness_intervals(q, walk.fps).shape == (0, 2)
     held = q.copy()
     held[100:220] = q[100]  # a pose held for one second
-    intervals = sp.stillness_intervals(sp.rapidity(held, walk.fps), walk.fps)
+    intervals = sp.stillness_intervals(held, walk.fps)
     assert intervals.shape == (1, 2)
     start, stop = intervals[0]
     assert abs(start - 101) <= 6 and abs(stop - 220) <= 6
     # shorter than min_duration: not stillness
-    assert len(sp.stillness_intervals(sp.rapidity(held, walk.fps), walk.fps,
-                                      min_duration=1.5)) == 0
+    assert len(sp.stillness_intervals(held, walk.fps, min_duration=1.5)) == 0
 
 
 def test_the_end_of_131_04_is_still(shared_cmu):
     clip = bmsdb.read_clip(shared_cmu / "131_04.amc")  # "Start Hop Stop": ends at rest
-    intervals = sp.stillness_intervals(sp.clip_rapidity(clip), clip.fps)
+    intervals = sp.clip_stillness(clip)
     assert len(intervals) >= 1
     assert intervals[-1][1] >= clip.frames - 2
     assert intervals[-1][1] - intervals[-1][0] > 0.5 * clip.fps
+    # the hop in the middle is not still
+    middle = clip.frames // 2
+    assert not any(a <= middle < b for a, b in intervals)
 
 
 # ---- errors ----------------------------------------------------------------------------------

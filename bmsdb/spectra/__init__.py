@@ -17,7 +17,7 @@ Modules: :mod:`.metrics` (metrics, weights, embedding, equivalent angle),
 Everything here is arrays in, arrays out; nothing prints.
 """
 from .clips import (MAX_DIRECT_VALUES, ClipSpectra, ClipStates, clip_gait, clip_rapidity,
-                    clip_spectra, clip_states, resolve_weights)
+                    clip_spectra, clip_states, clip_stillness, resolve_weights)
 from .gait import (STILL_DEG_PER_S, STILL_MIN_S, STILL_SMOOTHING_S, GaitCycle, gait_cycle,
                    rapidity, stillness_intervals, stride_period, strongest_band)
 from .matrices import (DEFAULT_TILE, LagProfiles, SpectrumTile, anti_similarity,
@@ -45,5 +45,6 @@ __all__ = [
     "rapidity", "stillness_intervals", "stride_period", "strongest_band",
     "GaitCycle", "gait_cycle",
     "ClipStates", "ClipSpectra", "clip_states", "clip_spectra", "clip_rapidity", "clip_gait",
+    "clip_stillness",
     "resolve_weights",
 ]

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..kinematics import mirror_permutation
-from .gait import GaitCycle, gait_cycle, rapidity
+from .gait import GaitCycle, gait_cycle, rapidity, stillness_intervals
 from .matrices import bilateral_spectra
 from .metrics import check_metric, normalized_weights
 
@@ -143,10 +143,18 @@ def clip_spectra(clip_a, clip_b=None, *, metric: str = "paper", joints="paper",
 
 
 def clip_rapidity(clip, *, metric: str = "paper", joints="paper", root: str = "heading-free",
-                  weights=None, unit: str = "deg/s") -> np.ndarray:
+                  weights=None, unit: str = "D/s") -> np.ndarray:
     """Rapidity of a clip per frame (see :func:`.gait.rapidity`). -> (N,)."""
     s = clip_states(clip, joints=joints, root=root, weights=weights)
     return rapidity(s.a, clip.fps, metric=metric, weights=s.weights, unit=unit)
+
+
+def clip_stillness(clip, *, metric: str = "paper", joints="paper", root: str = "heading-free",
+                   weights=None, **thresholds) -> np.ndarray:
+    """Stillness intervals of a clip, (K, 2) frames (see :func:`.gait.stillness_intervals`;
+    ``thresholds``: threshold, min_duration, smoothing)."""
+    s = clip_states(clip, joints=joints, root=root, weights=weights)
+    return stillness_intervals(s.a, clip.fps, metric=metric, weights=s.weights, **thresholds)
 
 
 def clip_gait(clip, *, metric: str = "paper", joints="paper", root: str = "heading-free",

@@ -27,13 +27,13 @@ RAPIDITY_UNITS = ("deg/s", "D/s")
 
 
 def rapidity(q, fps: float, *, metric: str = "paper", weights=None,
-             unit: str = "deg/s") -> np.ndarray:
+             unit: str = "D/s") -> np.ndarray:
     """Rapidity per frame (paper eq. 17): (N, J, 4) -> (N,).
 
-    ``unit="D/s"``: ``D(Ψ(tᵢ), Ψ(tᵢ₋₁))·fps`` exactly as the paper writes it;
-    ``unit="deg/s"`` (default): the same step measured as its equivalent angle,
-    ``θ(D)·fps`` degrees per second, the unit stillness thresholds are given in.
-    Frame 0 has no predecessor and repeats frame 1's value (0 for one frame).
+    ``unit="D/s"`` (default): ``D(Ψ(tᵢ), Ψ(tᵢ₋₁))·fps``, exactly as the paper
+    writes it; ``unit="deg/s"``: the same step as its equivalent angle, ``θ(D)·fps``
+    degrees per second, the unit of stillness thresholds. Frame 0 has no
+    predecessor and repeats frame 1's value (0 for a single frame).
     """
     if unit not in RAPIDITY_UNITS:
         raise ParameterError(f"unknown rapidity unit {unit!r}; choose one of "
@@ -63,21 +63,19 @@ def _moving_average(x: np.ndarray, width: int) -> np.ndarray:
     return (c[width:] - c[:-width]) / width
 
 
-def stillness_intervals(rapidity_deg_s, fps: float, *, threshold: float = STILL_DEG_PER_S,
-                        min_duration: float = STILL_MIN_S,
+def stillness_intervals(q, fps: float, *, metric: str = "paper", weights=None,
+                        threshold: float = STILL_DEG_PER_S, min_duration: float = STILL_MIN_S,
                         smoothing: float = STILL_SMOOTHING_S) -> np.ndarray:
-    """Stretches of stillness: the rapidity (degrees per second, see
+    """Stretches of stillness: the rapidity in degrees per second (see
     :func:`rapidity`), averaged over ``smoothing`` seconds, stays below
-    ``threshold`` °/s for at least ``min_duration`` seconds. (N,) -> (K, 2) int
+    ``threshold`` for at least ``min_duration`` seconds. (N, J, 4) -> (K, 2) int
     frame intervals [start, stop), in order. Defaults: 15 °/s, 0.5 s, 0.1 s."""
     fps = _check_fps(fps)
-    r = np.asarray(rapidity_deg_s, dtype=np.float64)
-    if r.ndim != 1:
-        raise ParameterError(f"rapidity must be one value per frame, got shape {r.shape}")
     for name, value in (("threshold", threshold), ("min_duration", min_duration),
                         ("smoothing", smoothing)):
         if not (np.isfinite(value) and value >= 0):
             raise ParameterError(f"{name} must be a non-negative number, got {value!r}")
+    r = rapidity(q, fps, metric=metric, weights=weights, unit="deg/s")
     smooth = _moving_average(r, int(round(smoothing * fps)))
     still = np.concatenate([[False], smooth < threshold, [False]])
     edges = np.flatnonzero(np.diff(still.astype(np.int8)))

@@ -69,15 +69,16 @@ class _Sides:
             self.b = [np.ascontiguousarray(side.transpose(1, 2, 0)) for side in sides]
             self.wk = self.w.astype(self.dtype)
         else:
+            # B gets its own embedding even when it is A: numpy's special case for
+            # E·Eᵀ (syrk, then a symmetrising copy) ran slower here than a plain product
             self.a = embed(qa, self.w, dtype=self.dtype)
             self.b = [embed(side, self.w, dtype=self.dtype) for side in sides]
 
-    def block(self, rows: slice, cols: slice, out=None) -> np.ndarray:
+    def block(self, rows: slice, cols: slice) -> np.ndarray:
         """The spectra of A[rows] against each side's [cols]: (S, rows, cols)."""
         n_rows = len(range(*rows.indices(self.shape[0])))
         n_cols = len(range(*cols.indices(self.shape[1])))
-        if out is None:
-            out = np.empty((self.count, n_rows, n_cols), dtype=self.dtype)
+        out = np.empty((self.count, n_rows, n_cols), dtype=self.dtype)
         if self.metric == "paper":
             sides = np.stack([b[..., cols] for b in self.b])  # (S, J, 4, cols), contiguous
             _kernels.paper_similarity(self.a[rows], sides, self.wk, out)
