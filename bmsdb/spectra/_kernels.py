@@ -2,25 +2,38 @@
 
 ``1 − |q·p|`` has no matrix-product form (the ``|·|`` sits inside the joint sum),
 so it gets a blocked kernel: rows of A in parallel blocks, columns of B in blocks
-that stay in cache while a row block uses them, and an inner loop over columns
-that LLVM vectorises. Two details keep it vectorised: B is laid out (J, 4, M) so
-the inner loop reads contiguous columns from a single base array, and the inner
-loop runs over unsigned indices (numba's wraparound test for a possibly negative
-signed index defeats the vectoriser).
+that stay in cache while a row block uses them, two rows of A per pass so each
+loaded column of B serves twice, and an inner loop over columns that LLVM
+vectorises. Three details keep it vectorised: B is laid out (J, 4, M) so the
+inner loop reads contiguous columns from a single base array; the inner loop
+runs over unsigned indices (numba's wraparound test for a possibly negative
+signed index defeats the vectoriser); and no more than two output rows are
+written per loop (each more adds run-time alias checks, and past LLVM's limit
+of eight it gives up).
 """
 from __future__ import annotations
 
-import numpy as np
 from numba import njit, prange, uint64
 
-ROW_BLOCK = 64      # rows of A per parallel work item
+ROW_BLOCK = 64       # rows of A per parallel work item
 COLUMN_BLOCK = 1024  # columns of B kept in cache: J·4·1024 values (240 KB at J = 15, f32)
 
 
 @njit(fastmath=True, cache=True, nogil=True)
 def _add_abs_dots(row, b, k, j0, j1, a0, a1, a2, a3, wk):  # pragma: no cover - compiled
+    """row[j] += wk·|a·b[k, :, j]| for j in [j0, j1)."""
     for j in range(uint64(j0), uint64(j1)):
         row[j] += wk * abs(a0 * b[k, 0, j] + a1 * b[k, 1, j] + a2 * b[k, 2, j] + a3 * b[k, 3, j])
+
+
+@njit(fastmath=True, cache=True, nogil=True)
+def _add_abs_dots_two_rows(row0, row1, b, k, j0, j1, a00, a01, a02, a03,
+                           a10, a11, a12, a13, wk):  # pragma: no cover - compiled
+    """The same for two rows of A at once, sharing each load of b."""
+    for j in range(uint64(j0), uint64(j1)):
+        x0, x1, x2, x3 = b[k, 0, j], b[k, 1, j], b[k, 2, j], b[k, 3, j]
+        row0[j] += wk * abs(a00 * x0 + a01 * x1 + a02 * x2 + a03 * x3)
+        row1[j] += wk * abs(a10 * x0 + a11 * x1 + a12 * x2 + a13 * x3)
 
 
 @njit(parallel=True, fastmath=True, cache=True, nogil=True)
@@ -29,7 +42,8 @@ def paper_similarity(a, sides, w, out):  # pragma: no cover - compiled
 
     a (N, J, 4) C-contiguous; sides (S, J, 4, M): B and, for Z*, the mirrored B,
     transposed; w (J,) normalised; out (S, N, M), written whole. One dtype throughout
-    (float32 accumulates in float32: error ~1e-7).
+    (float32 accumulates in float32: error ~1e-7). Each value sums its joints in
+    order k = 0..J−1 whatever the blocking, so tiles reproduce the direct result.
     """
     n, n_joints = a.shape[0], a.shape[1]
     n_sides, m = sides.shape[0], sides.shape[3]
@@ -41,7 +55,18 @@ def paper_similarity(a, sides, w, out):  # pragma: no cover - compiled
             j1 = min(m, j0 + COLUMN_BLOCK)
             for s in range(n_sides):
                 b = sides[s]
-                for i in range(i0, i1):
+                i = i0
+                while i + 1 < i1:
+                    row0, row1 = out[s, i], out[s, i + 1]
+                    row0[j0:j1] = 0.0
+                    row1[j0:j1] = 0.0
+                    for k in range(n_joints):
+                        _add_abs_dots_two_rows(row0, row1, b, k, j0, j1,
+                                               a[i, k, 0], a[i, k, 1], a[i, k, 2], a[i, k, 3],
+                                               a[i + 1, k, 0], a[i + 1, k, 1], a[i + 1, k, 2],
+                                               a[i + 1, k, 3], w[k])
+                    i += 2
+                if i < i1:
                     row = out[s, i]
                     row[j0:j1] = 0.0
                     for k in range(n_joints):
