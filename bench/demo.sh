@@ -9,7 +9,7 @@ for amc in fixtures/cmu/*.amc; do
   "$BIN/bmsdb" info "$amc" --json | "$BIN/python" -c '
 import json, sys
 d = json.load(sys.stdin)
-print(f"{d[\"clip\"]:>6}: {d[\"frames\"]:5d} frames at {d[\"fps\"]:g} fps = {d[\"duration_s\"]:.2f} s, skeleton {d[\"skeleton\"]} ({d[\"height_m\"]:.2f} m, {len(d[\"bones\"])} bones)")'
+print("{clip:>6}: {frames:5d} frames at {fps:g} fps = {duration_s:.2f} s, skeleton {skeleton} ({height_m:.2f} m, {n} bones)".format(n=len(d["bones"]), **d))'
 done
 echo
 echo "== mirror image of the walk 07_01 =="
@@ -27,3 +27,14 @@ done
   -o "$OUT/07_01-vs-mirror.png" --json > /dev/null
 echo "07_01 against its mirror image: $OUT/07_01-vs-mirror.png (Z and Z* trade colours)"
 echo "brightness = 1 - theta/30°, theta the equivalent angle; the legend is on each image and the map in its PNG text"
+echo
+echo "== the archive: a fresh one in $OUT/archive, the bundled clips ingested with the CMU index =="
+rm -rf "$OUT/archive"
+"$BIN/bmsdb" --store "$OUT/archive" init > /dev/null
+"$BIN/bmsdb" --store "$OUT/archive" ingest fixtures/cmu --meta fixtures/cmu/cmu-mocap-index.tsv --workers 2
+"$BIN/bmsdb" --store "$OUT/archive" ls
+"$BIN/bmsdb" --store "$OUT/archive" check
+"$BIN/bmsdb" --store "$OUT/archive" info 07_01 --json | "$BIN/python" -c '
+import json, sys
+d = json.load(sys.stdin)
+print("07_01 read back from the archive by name: {frames} frames at {fps:g} fps".format(**d))'

@@ -169,6 +169,14 @@ def _executor(workers: int, executor: Executor | None):
         yield _InlineExecutor()
 
 
+def _window(workers: int, executor: Executor | None) -> int:
+    """Jobs in flight: enough that no worker idles while the driver commits in
+    input order behind a long clip; one when running inline."""
+    if executor is not None:
+        return 4 * max(1, workers)
+    return 8 * workers if workers > 1 else 1
+
+
 def _in_order(executor: Executor, jobs: list[IngestJob], window: int):
     """(job, result) in job order, keeping at most ``window`` jobs in flight."""
     pending: deque = deque()
@@ -341,31 +349,30 @@ class Archive:
         report = IngestReport(files=len(files), strict=strict)
         with self.folder.write_lock("ingest"):
             jobs = self._plan(files, asf, fps, sheet or {}, report)
-            total = len(files)
             done = len(report.skipped) + len(report.failed)
-            # enough jobs in flight to keep every worker busy while the driver commits
-            window = 4 * max(1, workers) if executor is not None else (
-                2 * workers if workers > 1 else 1)
             ready: list[tuple[IngestJob, dict]] = []
             with _executor(workers, executor) as pool:
-                for job, result in _in_order(pool, jobs, window):
+                for job, result in _in_order(pool, jobs, _window(workers, executor)):
                     if not result["ok"]:
                         report.failed.append(result["failure"])
-                    elif strict:
+                    elif strict:  # held back until every file is known to be good
                         ready.append((job, result))
                     else:
                         self._commit([(job, result)], report)
                     done += 1
                     if progress:
-                        progress(done, total, job.amc_path)
+                        progress(done, len(files), job.amc_path)
             if strict:
-                if report.failed:
-                    for job, _ in ready:
-                        _unlink(job.temp_path)
-                    report.committed = False
-                else:
-                    self._commit(ready, report)
+                self._commit_all_or_nothing(ready, report)
         return report
+
+    def _commit_all_or_nothing(self, ready, report: IngestReport) -> None:
+        if report.failed:
+            for job, _ in ready:
+                _unlink(job.temp_path)
+            report.committed = False
+        else:
+            report.committed = self._commit(ready, report)
 
     def _plan(self, files, asf, fps, sheet: dict, report: IngestReport) -> list[IngestJob]:
         """Jobs for the files that are new; the rest go into the report."""
@@ -406,10 +413,10 @@ class Archive:
                                   quaternions=self.folder.quaternions))
         return jobs
 
-    def _commit(self, batch: list[tuple[IngestJob, dict]], report: IngestReport) -> None:
-        """Publish the files of ``batch`` and commit their rows in one transaction.
-        Files first: a crash in between leaves adoptable files, never rows without
-        files."""
+    def _commit(self, batch: list[tuple[IngestJob, dict]], report: IngestReport) -> bool:
+        """Publish the files of ``batch`` and commit their rows in one transaction;
+        False (and the batch reported failed) when that failed. Files first: a
+        crash in between leaves adoptable files, never rows without files."""
         published: list[Path] = []
         added: list[dict] = []
         try:
@@ -444,8 +451,9 @@ class Archive:
                 exc = StoreError(f"cannot publish the clip file: {exc.strerror}")
             for job, _ in batch:
                 report.failed.append(failure(job.amc_path, exc, job.name))
-            return
+            return False
         report.ingested.extend(added)
+        return True
 
     # ---- reading --------------------------------------------------------------------
     def _row(self, name: str) -> ClipRow:
