@@ -230,7 +230,7 @@ def _draw_y_axis(draw, x, y0, height, seconds, font, caption, upward=False):
         draw.line([(x - 4, y), (x, y)], fill=_INK)
         w = draw.textlength(text, font=font)
         draw.text((x - 7 - w, y - 6), text, fill=_INK, font=font)
-    draw.text((4, y0 - 16 if not upward else y0 - 16), caption, fill=_INK, font=font)
+    draw.text((4, y0 - 16), caption, fill=_INK, font=font)
 
 
 def _draw_legend(canvas, draw, x0, y0, contrast: ContrastMap, font):
@@ -260,6 +260,24 @@ def _draw_legend(canvas, draw, x0, y0, contrast: ContrastMap, font):
         draw.text((x0 + 24 + bar_w + 20, y0 - 2 + 16 * k), line, fill=_INK, font=font)
 
 
+def _draw_axes(draw, view: str, box, a_seconds: float, b_seconds: float, font,
+               names: tuple[str | None, str | None]):
+    """Time axes in seconds: square, A down and B across; triangle, time along
+    the identity axis and lag up to the apex (a lag of the whole clip)."""
+    x0, y0, x1, y1 = box
+    if view == "square":
+        draw.rectangle([x0 - 1, y0 - 1, x1, y1], outline=_INK)
+        a_name, b_name = names
+        _draw_x_axis(draw, x0, y1 + 2, x1 - x0, b_seconds, font,
+                     "time (s)" + (f" of {b_name}" if b_name else ""))
+        _draw_y_axis(draw, x0 - 2, y0, y1 - y0, a_seconds, font,
+                     "time (s)" + (f" of {a_name}" if b_name else ""))
+    else:
+        draw.line([(x0, y1), (x1, y1)], fill=_INK)
+        _draw_x_axis(draw, x0, y1 + 2, x1 - x0, a_seconds, font, "time (s)")
+        _draw_y_axis(draw, x0 - 2, y0, y1 - y0, a_seconds, font, "lag (s)", upward=True)
+
+
 def render_spectra(z, zs, *, view: str = "square", fps: float = 120.0,
                    vs_fps: float | None = None, block: int = 1, frames=None,
                    contrast: ContrastMap | None = None, title: str = "",
@@ -268,51 +286,36 @@ def render_spectra(z, zs, *, view: str = "square", fps: float = 120.0,
 
     ``block``: frames per pixel (for the time axes); ``frames``: (Na, Nb) frame
     counts (default P·block, Q·block); ``fps``/``vs_fps``: frame rates of A and B.
-    ``info``: extra metadata. Pure: arrays in, an image out.
+    ``info``: extra metadata (``clip``, ``vs`` name the axes). Pure: arrays in,
+    an image out.
     """
     if view not in VIEWS:
         raise ParameterError(f"unknown view {view!r}; choose one of {', '.join(VIEWS)}")
     contrast = contrast or ContrastMap()
+    info = dict(info or {})
     rgb = bilateral_rgb(z, zs, contrast)
     p, q = rgb.shape[:2]
     na, nb = frames if frames is not None else (p * block, q * block)
     vs_fps = fps if vs_fps is None else vs_fps
     scale = max(1, -(-MIN_SIDE // max(p, q)))  # whole factor, at least MIN_SIDE pixels
-    font = _font(12)
-    if view == "square":
-        pixels = enlarge(rgb, scale)
-    else:
-        pixels, _ = triangle_pixels(rgb, scale)
+    pixels = enlarge(rgb, scale) if view == "square" else triangle_pixels(rgb, scale)[0]
     ph, pw = pixels.shape[:2]
     width = max(_MARGIN_LEFT + pw + _MARGIN_RIGHT, _MARGIN_LEFT + 560)
-    height = _MARGIN_TOP + ph + _AXIS_H + _LEGEND_H
-    canvas = Image.new("RGB", (width, height), _BACKGROUND)
-    canvas.paste(Image.fromarray(pixels), (_MARGIN_LEFT, _MARGIN_TOP))
+    canvas = Image.new("RGB", (width, _MARGIN_TOP + ph + _AXIS_H + _LEGEND_H), _BACKGROUND)
+    box = (_MARGIN_LEFT, _MARGIN_TOP, _MARGIN_LEFT + pw, _MARGIN_TOP + ph)
+    canvas.paste(Image.fromarray(pixels), box[:2])
     draw = ImageDraw.Draw(canvas)
+    font = _font(12)
     draw.text((_MARGIN_LEFT, 8), title, fill=_INK, font=_font(13))
-    x0, y0 = _MARGIN_LEFT, _MARGIN_TOP
-    # a pixel stands for `block` frames, the last possibly fewer: seconds per pixel side
-    a_seconds = p * block / fps
-    b_seconds = q * block / vs_fps
-    if view == "square":
-        draw.rectangle([x0 - 1, y0 - 1, x0 + pw, y0 + ph], outline=_INK)
-        _draw_x_axis(draw, x0, y0 + ph + 2, pw, b_seconds, font,
-                     "time (s)" + ("" if info is None or not info.get("vs") else
-                                   f" of {info['vs']}"))
-        _draw_y_axis(draw, x0 - 2, y0, ph, a_seconds, font, "time (s)")
-    else:
-        draw.line([(x0, y0 + ph), (x0 + pw, y0 + ph)], fill=_INK)
-        _draw_x_axis(draw, x0, y0 + ph + 2, pw, a_seconds, font, "time (s)")
-        # the triangle's height is half its width: the apex is a lag of the whole clip
-        _draw_y_axis(draw, x0 - 2, y0, ph, a_seconds, font, "lag (s)", upward=True)
-    _draw_legend(canvas, draw, _MARGIN_LEFT, y0 + ph + _AXIS_H + 12, contrast, font)
-    meta = dict(info or {})
-    meta.update({"view": view, "block": int(block), "scale": int(scale),
+    # a pixel stands for `block` frames (the last block possibly fewer)
+    _draw_axes(draw, view, box, p * block / fps, q * block / vs_fps, font,
+               (info.get("clip"), info.get("vs")))
+    _draw_legend(canvas, draw, _MARGIN_LEFT, box[3] + _AXIS_H + 12, contrast, font)
+    info.update({"view": view, "block": int(block), "scale": int(scale),
                  "pixels": [int(p), int(q)], "frames": int(na), "vs_frames": int(nb),
-                 "fps": float(fps), "vs_fps": float(vs_fps),
-                 "box": [x0, y0, x0 + pw, y0 + ph], "contrast": contrast.to_dict(),
-                 "contrast_text": contrast.describe()})
-    return SpectrumPicture(canvas, meta)
+                 "fps": float(fps), "vs_fps": float(vs_fps), "box": list(box),
+                 "contrast": contrast.to_dict(), "contrast_text": contrast.describe()})
+    return SpectrumPicture(canvas, info)
 
 
 # ---- from states and clips ------------------------------------------------------------
