@@ -27,9 +27,11 @@ from .kinematics import mirror_states
 from .spectra.matrices import similarity
 from .spectra.metrics import distance_from_angle, embed, equivalent_angle
 
-DEFAULT_MAX_DEG = 25.0
+DEFAULT_MAX_DEG = 20.0
 APPROX_ANCHORS = 8
-APPROX_NEIGHBOURS = 200
+APPROX_NEIGHBOURS = 400
+#: approximate mode keeps paths whose anchor estimate is within this factor of the limit
+APPROX_SLACK = 1.1
 
 
 @dataclass(frozen=True)
@@ -131,94 +133,175 @@ def path_offsets(phrase: Phrase, rate: float = ANALYSIS_FPS) -> np.ndarray:
     return pos
 
 
-def scan_clip(phrase: Phrase, clip_states: np.ndarray, candidates: np.ndarray | None = None
-              ) -> list[tuple[int, int, int, float]]:
-    """Paths under the threshold in one clip: (tempo index, t0, span, mean distance).
-
-    clip_states: (R, J, 4) at the analysis rate; candidates: optional (T, R) bool,
-    the (tempo, t0) pairs to evaluate (all when None)."""
-    pos = path_offsets(phrase)
-    span = pos.max(axis=1)                                   # (T,)
-    r = clip_states.shape[0]
-    dist = 1.0 - similarity(phrase.samples, clip_states)      # (M, R) paper metric
-    limit = float(distance_from_angle(phrase.max_deg))
-    out = []
-    for t in range(pos.shape[0]):
-        valid = r - span[t]
-        if valid <= 0:
-            continue
-        if candidates is None:
-            t0 = np.arange(valid)
-        else:
-            t0 = np.flatnonzero(candidates[t, :valid])
-            if t0.size == 0:
-                continue
-        means = dist[np.arange(pos.shape[1])[None, :], t0[:, None] + pos[t][None, :]].mean(axis=1)
-        for k in np.flatnonzero(means <= limit):
-            out.append((t, int(t0[k]), int(span[t]), float(means[k])))
-    return out
+def path_distances(phrase: Phrase, states: np.ndarray, pos: np.ndarray, tempo_idx: np.ndarray,
+                   starts: np.ndarray) -> np.ndarray:
+    """Mean paper distance along K paths (tempo index, start row) through ``states``
+    (R, J, 4): the exact cross-spectrum of the samples against the rows the paths
+    touch, read along each path. -> (K,)."""
+    rows = starts[:, None] + pos[tempo_idx]                          # (K, M)
+    needed, where = np.unique(rows, return_inverse=True)
+    z = similarity(phrase.samples, states[needed].astype(np.float64))   # (M, U)
+    where = where.reshape(rows.shape)
+    return 1.0 - z[np.arange(rows.shape[1])[None, :], where].mean(axis=1)
 
 
 def assemble(phrase: Phrase, found: dict[int, list], index: PoseIndex) -> list[Hit]:
-    """Hits from scanned paths: source frames, merged, own place dropped, top K."""
+    """Hits from verified paths (clip id -> [(tempo index, t0, span, mean)]): source
+    frames, best first, overlapping ones merged, the query's own place dropped, at
+    most K."""
+    if not found:
+        return []
+    clip = np.concatenate([np.full(len(v), c) for c, v in found.items()])
+    paths = np.concatenate([np.asarray(v, dtype=np.float64).reshape(-1, 4) for v in found.values()])
+    return _greedy(phrase, index, clip.astype(np.int64), paths[:, 0].astype(np.intp),
+                   paths[:, 1].astype(np.int64), paths[:, 2].astype(np.int64), paths[:, 3])
+
+
+def _greedy(phrase, index, clip, tempo, t0, span, dist) -> list[Hit]:
     from .motifs import analysis_frames
-    candidates = []
-    for clip_id, paths in found.items():
-        entry = index.entries[clip_id]
+    start = np.empty(clip.size, np.int64)
+    end = np.empty(clip.size, np.int64)
+    for c in np.unique(clip):      # analysis frames -> source frames, per clip
+        entry = index.entries[int(c)]
         idx = analysis_frames(entry.frames, entry.fps, ANALYSIS_FPS)
-        for t, t0, span, mean in paths:
-            start, end = int(idx[t0]), int(idx[min(t0 + span, idx.size - 1)]) + 1
-            candidates.append(Hit(clip_id, entry.name, start, end, mean, phrase.tempos[t],
-                                  phrase.reflected, phrase.reversed))
-    candidates.sort(key=lambda h: (h.distance, h.clip_id, h.start, h.tempo))
+        sel = clip == c
+        start[sel] = idx[t0[sel]]
+        end[sel] = idx[np.minimum(t0[sel] + span[sel], idx.size - 1)] + 1
+    tempos = np.asarray(phrase.tempos)[tempo]
+    order = np.lexsort((tempos, start, clip, np.round(dist, 12)))
+    if phrase.own_clip is not None and phrase.own_frames is not None:
+        a, b = phrase.own_frames
+        own = (clip == phrase.own_clip) & (start < b) & (a < end)
+        order = order[~own[order]]
     kept: list[Hit] = []
-    for hit in candidates:
-        if phrase.own_clip == hit.clip_id and phrase.own_frames is not None and \
-                hit.start < phrase.own_frames[1] and phrase.own_frames[0] < hit.end:
+    for k in order:
+        c, s, e = int(clip[k]), int(start[k]), int(end[k])
+        if any(h.clip_id == c and s < h.end and h.start < e for h in kept):
             continue
-        if any(k.clip_id == hit.clip_id and hit.start < k.end and k.start < hit.end for k in kept):
-            continue
-        kept.append(hit)
+        kept.append(Hit(c, index.entries[c].name, s, e, float(dist[k]), float(tempos[k]),
+                        phrase.reflected, phrase.reversed))
         if len(kept) == phrase.top:
             break
     return kept
 
 
-def candidate_paths(phrase: Phrase, index: PoseIndex, exact: bool) -> dict[int, np.ndarray]:
-    """(tempo, t0) pairs worth scanning, per clip id, from the pose index."""
-    pos = path_offsets(phrase)
-    vectors = embed(phrase.samples, dtype=np.float32)
-    tau = float(distance_from_angle(phrase.max_deg))
-    if exact:
-        hits = index.range_search(vectors, 1.0 - min(1.0, 2.0 * tau), exact=True)
-        rows = range(len(vectors))
-    else:
-        rows = np.unique(np.linspace(0, len(vectors) - 1, APPROX_ANCHORS).round().astype(int))
-        _, ids = index.search(vectors[rows], APPROX_NEIGHBOURS, exact=False)
-        hits = [i[i >= 0] for i in ids]
-    out: dict[int, np.ndarray] = {}
-    for row, ids in zip(rows, hits):
-        if len(ids) == 0:
+def _bounded_starts(inner: np.ndarray, sample_rows: np.ndarray, pos: np.ndarray,
+                    end_of: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Path starts whose bound is under the limit, from inner products of samples
+    with the embedded frames: inner (S, G) for the samples ``sample_rows``.
+
+    bound = mean over those samples of (1 − e_m·e_row) / 2. Over all samples it is a
+    true lower bound of the path's mean paper distance (D_paper ≥ D_chordal / 2);
+    over a few anchors it is an estimate. Returns (tempo index, start row, bound)."""
+    g = inner.shape[1]
+    tempos, starts, bounds = [], [], []
+    for t in range(pos.shape[0]):
+        span = int(pos[t].max())
+        length = g - span
+        if length <= 0:
             continue
-        clips, frames = split_id(ids)
-        for clip_id in np.unique(clips):
-            entry = index.entries.get(int(clip_id))
-            if entry is None:
-                continue
-            f = frames[clips == clip_id]
-            mask = out.setdefault(int(clip_id), np.zeros((pos.shape[0], entry.count), bool))
-            for t in range(pos.shape[0]):
-                t0 = f - pos[t, row]
-                t0 = t0[(t0 >= 0) & (t0 < entry.count)]
-                mask[t, t0] = True
-    return out
+        acc = np.zeros(length, np.float32)
+        for k, m in enumerate(sample_rows):
+            acc += inner[k, pos[t, m]:pos[t, m] + length]
+        bound = (1.0 - acc / len(sample_rows)) / 2.0
+        rows = np.flatnonzero(bound <= limit + 1e-6)
+        rows = rows[rows + span < end_of[rows]]                 # inside one clip
+        tempos.append(np.full(rows.size, t))
+        starts.append(rows)
+        bounds.append(bound[rows])
+    if not starts:
+        return np.zeros(0, np.intp), np.zeros(0, np.int64), np.zeros(0)
+    return np.concatenate(tempos), np.concatenate(starts), np.concatenate(bounds).astype(np.float64)
+
+
+def _candidate_rows(phrase: Phrase, index: PoseIndex, anchors: np.ndarray) -> np.ndarray:
+    """Rows of the clips that hold an approximate neighbour of some anchor."""
+    _, ids = index.search(embed(phrase.samples[anchors], dtype=np.float32), APPROX_NEIGHBOURS)
+    clips = np.unique(split_id(ids[ids >= 0])[0])
+    ranges = [np.arange(index.entries[int(c)].offset,
+                        index.entries[int(c)].offset + index.entries[int(c)].count)
+              for c in clips if int(c) in index.entries]
+    return np.concatenate(ranges) if ranges else np.zeros(0, np.int64)
 
 
 def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[Hit]:
-    """Candidates from the index, verified on the exact cross-spectrum, ranked."""
-    found = {}
-    for clip_id, mask in candidate_paths(phrase, index, exact).items():
-        paths = scan_clip(phrase, index.clip_states(clip_id), mask)
-        if paths:
-            found[clip_id] = paths
-    return assemble(phrase, found, index)
+    """Candidates from the index, verified on the exact cross-spectrum, ranked.
+
+    Exact: the bound over every sample, on every frame, so nothing is missed.
+    Approximate: the clips the IVF/flat index names as neighbours of a few anchor
+    samples, ranked by the anchors' estimate. Either way candidates are verified
+    in order of their bound until no unverified one can enter the top K."""
+    if index.states.shape[0] == 0:
+        return []
+    pos = path_offsets(phrase)
+    limit = float(distance_from_angle(phrase.max_deg))
+    clip_of, start_of, end_of = index.row_tables()
+    samples = embed(phrase.samples, dtype=np.float32)
+    if exact:
+        rows = None
+        sample_rows = np.arange(pos.shape[1])
+        inner = samples @ index.embeddings().T
+        region_end = end_of
+    else:
+        sample_rows = np.unique(np.linspace(0, pos.shape[1] - 1, APPROX_ANCHORS).round().astype(int))
+        if index.factory == "Flat":
+            # a flat index is one matrix product: anchors against every frame
+            rows, region_end = None, end_of
+            inner = samples[sample_rows] @ index.embeddings().T
+        else:
+            rows = _candidate_rows(phrase, index, sample_rows)
+            if rows.size == 0:
+                return []
+            inner = samples[sample_rows] @ index.embeddings()[rows].T
+            # compressed rows: a path may not run past the end of its clip's range
+            region_end = np.searchsorted(rows, end_of[rows], side="left")
+    tempo_idx, starts, bounds = _bounded_starts(inner, sample_rows, pos, region_end,
+                                                limit if exact else limit * APPROX_SLACK)
+    if rows is not None:
+        starts = rows[starts]
+    return _verify_lazily(phrase, index, pos, tempo_idx, starts, bounds, clip_of, start_of, limit)
+
+
+def _verify_lazily(phrase, index, pos, tempo_idx, starts, bounds, clip_of, start_of, limit):
+    """Exact distances in order of bound, stopping once the top K cannot change:
+    every unverified candidate's distance is at least its bound, which exceeds
+    the K-th kept distance (for approximate mode, the same rule on estimates)."""
+    verified: list[tuple] = []
+    hits: list[Hit] = []
+    done, next_check = 0, 1
+    chunk = 8192
+    total = bounds.size
+    if total == 0:
+        return hits
+    # the order only decides when to stop, never the result: a partial sort first
+    head = min(total, 8 * chunk)
+    order = np.argpartition(bounds, head - 1)[:head] if head < total else np.arange(total)
+    order = order[np.argsort(bounds[order])]
+    lo = 0
+    while lo < order.size:
+        if len(hits) == phrase.top and bounds[order[lo]] > hits[-1].distance + 1e-9:
+            break
+        batch = order[lo:lo + chunk]
+        lo += chunk
+        if lo >= order.size and order.size < total:   # the head was not enough
+            rest = np.setdiff1d(np.arange(total), order, assume_unique=True)
+            order = np.concatenate([order, rest[np.argsort(bounds[rest])]])
+        d = path_distances(phrase, index.states, pos, tempo_idx[batch], starts[batch])
+        good = np.flatnonzero(d <= limit)
+        verified.append((tempo_idx[batch[good]], starts[batch[good]], d[good]))
+        done += 1
+        if done == next_check or lo >= order.size:   # re-rank now and then: O(n log n) in all
+            next_check *= 2
+            hits = _ranked(phrase, index, pos, verified, clip_of, start_of)
+    return _ranked(phrase, index, pos, verified, clip_of, start_of)
+
+
+def _ranked(phrase, index, pos, verified, clip_of, start_of) -> list[Hit]:
+    tempo = np.concatenate([v[0] for v in verified]) if verified else np.zeros(0, np.intp)
+    if tempo.size == 0:
+        return []
+    rows = np.concatenate([v[1] for v in verified])
+    dist = np.concatenate([v[2] for v in verified])
+    clip = clip_of[rows]
+    t0 = rows - start_of[rows]
+    return _greedy(phrase, index, clip, tempo.astype(np.intp), t0, pos[tempo].max(axis=1), dist)

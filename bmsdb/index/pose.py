@@ -142,6 +142,34 @@ class PoseIndex:
     def ntotal(self) -> int:
         return int(self.index.ntotal)
 
+    def embeddings(self) -> np.ndarray:
+        """Embeddings of every stored frame, (M, 10·J) float32, in states order
+        (computed once and kept: exact scans read them all)."""
+        from ..spectra.metrics import embed
+        if getattr(self, "_embeddings", None) is None or self._embeddings.shape[0] != self.states.shape[0]:
+            self._embeddings = embed(self.states, dtype=np.float32) if self.states.shape[0] else \
+                np.zeros((0, self.dim), np.float32)
+        return self._embeddings
+
+    def row_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For every row of the states array: its clip id, the row where its clip
+        starts and the row where it ends."""
+        clip_of = np.empty(self.states.shape[0], np.int64)
+        start_of = np.empty(self.states.shape[0], np.int64)
+        end_of = np.empty(self.states.shape[0], np.int64)
+        for e in self.entries.values():
+            clip_of[e.offset:e.offset + e.count] = e.clip_id
+            start_of[e.offset:e.offset + e.count] = e.offset
+            end_of[e.offset:e.offset + e.count] = e.offset + e.count
+        return clip_of, start_of, end_of
+
+    def rows_of(self, ids) -> np.ndarray:
+        """Rows in the states array of faiss ids (−1 where a clip is unknown)."""
+        clips, frames = split_id(ids)
+        offsets = np.array([self.entries[int(c)].offset if int(c) in self.entries else -1
+                            for c in clips], dtype=np.int64)
+        return np.where(offsets >= 0, offsets + frames, -1)
+
     def clip_states(self, clip_id: int) -> np.ndarray:
         e = self.entries[int(clip_id)]
         return self.states[e.offset:e.offset + e.count]
