@@ -18,6 +18,7 @@ without its file.
 from __future__ import annotations
 
 import hashlib
+import math
 import multiprocessing
 import os
 from collections import deque
@@ -33,7 +34,8 @@ from sqlalchemy.exc import SQLAlchemyError
 
 from . import __version__
 from .clip import Clip, find_asf, frame_rate_for
-from .errors import AmcError, AsfError, BmsdbError, NotFoundError, StoreError
+from .errors import (AmcError, AsfError, BmsdbError, NotFoundError, ParameterError,
+                     StoreError)
 from .io._text import decode_text, read_bytes
 from .io.amc import parse_amc
 from .io.asf import parse_asf
@@ -344,6 +346,8 @@ class Archive:
         Files already archived (same bytes) are skipped; bad files are reported
         in the result and the rest ingested, unless ``strict``, which makes the
         batch all or nothing."""
+        if fps is not None and not (math.isfinite(fps) and fps > 0):
+            raise ParameterError(f"frame rate must be a positive number, got {fps!r}")
         files = find_amc_files(paths)
         sheet = read_metadata_sheet(meta) if isinstance(meta, (str, os.PathLike)) else meta
         report = IngestReport(files=len(files), strict=strict)

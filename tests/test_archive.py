@@ -101,6 +101,9 @@ def test_frame_rate_from_the_sheet_or_the_caller(archive, tmp_path, fixtures_dir
     archive.remove("09_06")
     assert archive.ingest([fixtures_dir / "09_06.amc"], fps=30).ok
     assert archive.load_clip("09_06").fps == 30.0
+    for bad in (0, -1, float("nan")):
+        with pytest.raises(ParameterError):
+            archive.ingest([fixtures_dir / "05_11.amc"], fps=bad)
 
 
 def test_removed_ids_are_never_reused(filled, fixtures_dir):

@@ -135,6 +135,8 @@ def test_a_clip_without_its_skeleton_is_reported(cli, store, tmp_path):
 
 def test_usage_errors(cli, store, tmp_path, monkeypatch):
     assert cli("--store", store, "ls", "--where", "subject")[0] == 2
+    assert cli("--store", tmp_path / "other", "init", "--quaternions", "float16")[0] == 2
+    assert not (tmp_path / "other" / "archive.json").exists()
     assert cli("--store", store, "show", "nonesuch")[0] == 3
     assert cli("--store", tmp_path / "none", "ls")[0] == 3
     monkeypatch.setenv("BMSDB_STORE", str(store))

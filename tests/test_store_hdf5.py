@@ -48,6 +48,10 @@ def test_layout_versions_chunks_and_compression(walk_file):
         assert h5["motion"].attrs["encoding"] == "decimal"
         assert h5["motion/mantissa"].shape == clip.motion.values.shape
         assert h5["translation"].shape == (clip.frames, 3)
+        assert h5["translation"].attrs["unit"] == "m"
+        assert h5["quaternions"].attrs["components"] == "w x y z"
+        assert h5["motion"].attrs["angle_unit"] == "deg"
+        assert h5["skeleton"].attrs["length_unit"] == 0.45
         assert h5["skeleton/asf_text"].asstr()[()] == (FIXTURES / "07.asf").read_text()
         assert h5.attrs["fps"] == 120.0
 

@@ -26,7 +26,7 @@ from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
 
-from ..errors import FormatVersionError, NotFoundError, StoreError
+from ..errors import FormatVersionError, NotFoundError, ParameterError, StoreError
 from .hdf5 import QUATERNION_STORAGE, fsync_dir
 
 CONFIG_NAME = "archive.json"
@@ -57,7 +57,8 @@ class ArchiveFolder:
         last, by :meth:`write_config`, once the catalogue is ready).
         ``catalogue_url`` None means SQLite inside the folder."""
         if quaternions not in QUATERNION_STORAGE:
-            raise StoreError(f"quaternion storage must be one of {', '.join(QUATERNION_STORAGE)}")
+            raise ParameterError(f"quaternion storage must be one of "
+                                 f"{', '.join(QUATERNION_STORAGE)}, not {quaternions!r}")
         root = Path(root)
         if root.exists() and not root.is_dir():
             raise StoreError("exists and is not a folder", file=root)

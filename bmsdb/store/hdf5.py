@@ -6,15 +6,16 @@ Layout, ``format_version`` 1 (every group carries its own ``format_version``)::
                           content_sha256 (of the AMC bytes), payload_sha256 (of the
                           arrays and header below), source, metadata (JSON), created_by
     /motion        attrs  format_version, encoding ("decimal" | "float64"), layout
-                          (JSON [[bone, [dofs]], ...]), angle_unit, first_frame,
-                          asf_header, comments (JSON)
+                          (JSON [[bone, [dofs]], ...]), angle_unit ("deg" | "rad"),
+                          translation_unit, first_frame, asf_header, comments (JSON)
         mantissa (N, C) int, exponent (N, C) int8,         value = mantissa * 10**exponent
         exception_index (K,) int64, exception_value (K,)   flat positions kept as float64
         values (N, C) float64                              instead, when encoding="float64"
     /quaternions   (N, B, 4) w x y z, bone order of /skeleton/bone_names (absent
                    when the archive stores none: they follow from /motion exactly)
-    /translation   (N, 3) float64, metres
-    /skeleton      attrs  format_version, name, asf_sha256, length_unit
+    /translation   (N, 3) float64, attrs unit="m"
+    /skeleton      attrs  format_version, name, asf_sha256, length_unit (ASF
+                          ":units length": one unit is 1/length_unit inch)
         asf_text   the ASF file's text, so the skeleton is rebuilt exactly
         bone_names (B,) strings
     /derived       attrs  format_version
@@ -79,8 +80,9 @@ def write_clip_file(path, clip: Clip, *, asf_text: str, content_sha256: str,
                              "metadata": _json(clip.metadata), "created_by": created_by})
             _write_motion(h5.create_group("motion"), motion)
             if quats is not None:
-                _dataset(h5, "quaternions", quats)
-            _dataset(h5, "translation", translation)
+                _dataset(h5, "quaternions", quats).attrs.update(
+                    {"components": "w x y z", "frame": "parent-relative, w >= 0"})
+            _dataset(h5, "translation", translation).attrs["unit"] = "m"
             _write_skeleton(h5.create_group("skeleton"), clip.skeleton, asf_text)
             h5.create_group("derived").attrs["format_version"] = FORMAT_VERSION
         fsync_file(path)
@@ -95,7 +97,8 @@ def _write_motion(group: h5py.Group, motion: Motion) -> None:
         "format_version": FORMAT_VERSION,
         "encoding": "decimal" if encoded is not None else "float64",
         "layout": _json([[bone, list(dofs)] for bone, dofs in motion.layout]),
-        "angle_unit": motion.angle_unit, "first_frame": motion.first_frame,
+        "angle_unit": motion.angle_unit, "translation_unit": "ASF length units",
+        "first_frame": motion.first_frame,
         "asf_header": motion.asf_path or "", "comments": _json(list(motion.comments))})
     if encoded is None:
         _dataset(group, "values", motion.values)
