@@ -667,18 +667,14 @@ def analyse_clip(clip, params: MotifParams | None = None, joints="paper",
                  root: str = "heading-free", metric: str = "paper") -> MotifResult:
     """Segments, motifs and descriptors of a clip (frames at the clip's rate)."""
     from .kinematics import mirror_permutation
-    from .spectra.matrices import bilateral_spectra
-    from .spectra.metrics import equivalent_angle, frame_distances
+    from .spectra import bilateral_spectra, equivalent_angle, rapidity as spectra_rapidity
 
     p = params or MotifParams()
     q, names = clip.states(joints, root)
     twins = mirror_permutation(clip.skeleton, names)
     idx = analysis_frames(clip.frames, clip.fps, p.analysis_fps)
     rate = (len(idx) - 1) / ((clip.frames - 1) / clip.fps) if clip.frames > 1 else clip.fps
-    steps = frame_distances(q[1:], q[:-1], metric=metric) if clip.frames > 1 else np.zeros(0)
-    # rapidity (paper eq. 17): the step into each frame; frame 0 takes frame 1's
-    rapidity_full = np.concatenate([steps[:1], steps]) if steps.size else np.zeros(clip.frames)
-    rapidity = _block_mean(equivalent_angle(rapidity_full, metric) * clip.fps, idx)
+    rapidity = _block_mean(spectra_rapidity(q, clip.fps, metric=metric, unit="deg/s"), idx)
     windows = _windows(len(idx), rate)
     findings: list[Finding] = []
     segments: list[tuple[int, int]] = []
