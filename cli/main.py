@@ -7,10 +7,19 @@ import os
 import sys
 from typing import Optional
 
-import click
 import typer
 
 from bmsdb.errors import BmsdbError
+
+try:  # typer >= 0.22 carries its own click; older ones use the click package
+    from typer._click.exceptions import ClickException as _TyperClickException
+except ImportError:  # pragma: no cover - depends on the typer release
+    _TyperClickException = None
+try:
+    from click.exceptions import ClickException as _ClickException
+except ImportError:  # pragma: no cover
+    _ClickException = None
+USAGE_ERRORS = tuple(e for e in (_TyperClickException, _ClickException) if e is not None)
 
 app = typer.Typer(
     name="bmsdb",
@@ -23,7 +32,7 @@ app = typer.Typer(
 )
 
 #: Each module in cli/commands/ defines ``register(app)``; add new ones here.
-COMMAND_MODULES = ("clipinfo", "archive", "spectrum")
+COMMAND_MODULES = ("clipinfo", "motifs", "archive", "spectrum", "retrieval")
 
 
 @app.callback()
@@ -54,12 +63,12 @@ def main(argv: list[str] | None = None) -> int:
     except BmsdbError as exc:
         print(f"bmsdb: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    except click.exceptions.Exit as exc:
+    except typer.Exit as exc:
         return exc.exit_code
-    except click.exceptions.Abort:
+    except typer.Abort:
         print("bmsdb: aborted", file=sys.stderr)
         return 130
-    except click.ClickException as exc:
+    except USAGE_ERRORS as exc:
         exc.show()
         return exc.exit_code
     except KeyboardInterrupt:
