@@ -206,10 +206,25 @@ def read_clip(amc_path, asf=None, fps: float | None = None, meta=None,
                 metadata=row)
 
 
+#: Metadata sheets a command looks for beside an AMC when no frame rate is given.
+SHEETS_BESIDE = ("cmu-mocap-index.tsv", "metadata.tsv")
+
+
+def sheet_beside(amc_path) -> Path | None:
+    """The first of SHEETS_BESIDE in the AMC's folder, if any."""
+    folder = Path(amc_path).parent
+    return next((folder / n for n in SHEETS_BESIDE if (folder / n).is_file()), None)
+
+
 def load_clip(ref, *, asf=None, fps: float | None = None, meta=None, store=None) -> Clip:
-    """A clip from an AMC path, or else by name from the archive at ``store``."""
+    """A clip from an AMC path, or else by name from the archive at ``store``.
+
+    What the commands use: without ``fps`` or ``meta``, a metadata sheet beside
+    the AMC (SHEETS_BESIDE, e.g. CMU's index) gives the frame rate."""
     path = os.fspath(ref)
     if os.path.exists(path) or path.lower().endswith(".amc") or store is None:
+        if fps is None and meta is None and os.path.exists(path):
+            meta = sheet_beside(path)
         return read_clip(path, asf=asf, fps=fps, meta=meta)
     try:
         from .archive import Archive
@@ -217,7 +232,8 @@ def load_clip(ref, *, asf=None, fps: float | None = None, meta=None, store=None)
         raise NotFoundError("no such AMC file", file=path) from None
     if not Archive.exists(store):
         raise NotFoundError(f"no AMC file {path!r}, and no archive at {store!r} to look it up in")
-    clip = Archive.open(store).load_clip(path)
+    with Archive.open(store) as archive:
+        clip = archive.load_clip(path)
     if fps is not None:
         clip.fps = float(fps)
     return clip

@@ -60,3 +60,11 @@ def test_help_explains():
     done = run("--help")
     assert done.returncode == 0 and "info" in done.stdout and "mirror" in done.stdout
     assert "mirror image" in run("mirror", "--help").stdout
+
+
+def test_frame_rate_from_the_sheet_beside_the_clip(tmp_path):
+    assert '"fps": 60.0' in run("info", FIXTURES / "60_10.amc", "--json").stdout
+    assert '"fps": 30.0' in run("info", FIXTURES / "60_10.amc", "--fps", "30", "--json").stdout
+    alone = tmp_path / "60_10.amc"          # no sheet beside it: 120
+    alone.write_bytes((FIXTURES / "60_10.amc").read_bytes())
+    assert '"fps": 120.0' in run("info", alone, "--asf", FIXTURES / "60.asf", "--json").stdout
