@@ -180,36 +180,39 @@ def _window(workers: int, executor: Executor | None) -> int:
 
 
 def _in_order(executor: Executor, jobs: list[IngestJob], window: int):
-    """(job, result) in job order, keeping at most ``window`` jobs in flight."""
+    """(job, result) in job order, keeping at most ``window`` jobs in flight.
+    The window is topped up before waiting, so workers run while the caller
+    commits, and an inline executor runs each job only after the last commit."""
     pending: deque = deque()
     queue = iter(jobs)
-
-    def submit_next() -> None:
-        job = next(queue, None)
-        if job is None:
-            return
-        try:
-            future = executor.submit(prepare_clip_file, job)
-        except Exception as exc:  # a broken pool refuses new work: this job fails
-            future = Future()
-            future.set_exception(exc)
-        pending.append((job, future))
-
-    for _ in range(max(1, window)):
-        submit_next()
     try:
-        while pending:
+        while True:
+            while len(pending) < max(1, window):
+                job = next(queue, None)
+                if job is None:
+                    break
+                pending.append((job, _submit(executor, job)))
+            if not pending:
+                return
             job, future = pending.popleft()
             try:
                 result = future.result()
             except Exception as exc:  # a worker died, or could not run the job
                 _unlink(job.temp_path)
                 result = {"ok": False, "failure": failure(job.amc_path, exc, job.name)}
-            submit_next()
             yield job, result
     finally:
         for job, future in pending:  # interrupted: what is not yet done, is debris
             future.cancel()
+
+
+def _submit(executor: Executor, job: IngestJob) -> Future:
+    try:
+        return executor.submit(prepare_clip_file, job)
+    except Exception as exc:  # a broken pool refuses new work: this job fails
+        future: Future = Future()
+        future.set_exception(exc)
+        return future
 
 
 # ---- finding the input ---------------------------------------------------------
