@@ -8,8 +8,8 @@ from __future__ import annotations
 import os
 
 from alembic import context
-from sqlalchemy import create_engine, pool
 
+from bmsdb.store.catalogue import make_engine
 from bmsdb.store.models import Base
 
 config = context.config
@@ -45,9 +45,12 @@ def run_online() -> None:
     if connection is not None:
         _run(connection)
         return
-    engine = create_engine(_url(), poolclass=pool.NullPool)
-    with engine.begin() as conn:
-        _run(conn)
+    engine = make_engine(_url())  # the driver bmsdb itself would choose
+    try:
+        with engine.begin() as conn:
+            _run(conn)
+    finally:
+        engine.dispose()
 
 
 if context.is_offline_mode():
