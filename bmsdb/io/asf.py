@@ -53,10 +53,15 @@ class _AsfParser:
             raise AsfError("empty file: not an ASF skeleton", file=self.path, line=1)
         body: list[tuple[int, str]] = []
         sections: list[tuple[str, int, list[str], list[tuple[int, str]]]] = []
+        begins = 0
         for n, raw in enumerate(self.lines, start=1):
             stripped = raw.strip()
             if not stripped or stripped.startswith("#"):
                 continue
+            if stripped[:5].lower() == "begin":
+                begins += 1   # refuse junk with endless bones before parsing it all
+                if begins > MAX_BONES + 1:
+                    self.fail(f"more than {MAX_BONES} bones", n)
             if stripped.startswith(":"):
                 tokens = stripped.split()
                 body = []
@@ -202,9 +207,12 @@ class _AsfParser:
                 continue
             args = tokens[1:]
             if key == "id":
-                if len(args) != 1 or not args[0].lstrip("-").isdigit():
-                    self.fail(f"bone id must be an integer, got {line!r}", n)
-                fields["id"] = int(args[0])
+                try:
+                    fields["id"] = int(args[0]) if len(args) == 1 else None
+                except ValueError:
+                    fields["id"] = None
+                if fields["id"] is None:
+                    self.fail(f"bone id must be an integer, got {line[:60]!r}", n)
             elif key == "name":
                 if len(args) != 1:
                     self.fail(f"bone name must be one word, got {line!r}", n)
