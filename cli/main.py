@@ -32,7 +32,7 @@ app = typer.Typer(
 )
 
 #: Each module in cli/commands/ defines ``register(app)``; add new ones here.
-COMMAND_MODULES = ("clipinfo", "motifs", "archive", "spectrum", "retrieval")
+COMMAND_MODULES = ("clipinfo", "motifs", "archive", "spectrum", "retrieval", "splice")
 
 
 @app.callback()
