@@ -391,3 +391,74 @@ def spectra_picture(spectra, *, view: str = "square", theta_max: float = DEFAULT
     return render_spectra(z, zs, view=view, fps=s.fps_a, vs_fps=s.fps_b, block=block,
                           frames=(na, nb), contrast=ContrastMap(spectra.metric, theta_max),
                           title=_title(s, spectra.metric), info=_info(s, spectra.metric))
+
+
+# ---- motifs drawn on the triangle ------------------------------------------------
+
+#: One colour per motif, legible on red, cyan, black and white.
+MOTIF_COLOURS = {
+    "stillness": (255, 200, 0), "state_repetition": (255, 120, 0),
+    "path_repetition": (255, 255, 255), "palindromic_repetition": (180, 0, 255),
+    "symmetric": (0, 200, 0), "reflected_state_repetition": (0, 120, 255),
+    "reflected_path_repetition": (0, 60, 200), "anti_phase": (255, 0, 160),
+    "palindromic_anti_phase": (120, 255, 120),
+}
+_ROW_H = 14
+
+
+def annotate_motifs(picture: SpectrumPicture, findings) -> SpectrumPicture:
+    """The triangle view with its motifs marked: paired motifs as lines along
+    their stripe (parallel: repeats; perpendicular: palindromes) or a ring at a
+    repeated state, and every motif's interval as a bar in a timeline strip under
+    the time axis, one row per motif. ``findings``: dicts or objects with motif,
+    start, end, partner_start, partner_end (frames). -> a new SpectrumPicture."""
+    meta = picture.metadata
+    if meta.get("view") != "triangle":
+        raise ParameterError("motifs are marked on the triangle view (--view triangle)")
+    rows = [f if isinstance(f, dict) else f.to_dict() for f in findings]
+    kinds = [m for m in MOTIF_COLOURS if any(r["motif"] == m for r in rows)]
+    x0, y0, x1, y1 = picture.box
+    per_pixel = meta["scale"] / meta["block"]           # pixels per frame along time
+
+    def at(i, j):  # frame pair (i <= j) -> pixel on the turned triangle
+        return x0 + (i + j) / 2 * per_pixel, y1 - (j - i) / 2 * per_pixel
+
+    old = picture.image
+    strip = len(kinds) * _ROW_H + (8 if kinds else 0)
+    label_w = 190 if kinds else 0       # motif names beside the timeline rows
+    canvas = Image.new("RGB", (max(old.width, x1 + label_w), old.height + strip), _BACKGROUND)
+    # the strip goes between the axis and the legend: shift the legend down
+    split = y1 + _AXIS_H
+    canvas.paste(old.crop((0, 0, old.width, split)), (0, 0))
+    canvas.paste(old.crop((0, split, old.width, old.height)), (0, split + strip))
+    draw = ImageDraw.Draw(canvas)
+    font = _font(11)
+    for r in rows:
+        colour = MOTIF_COLOURS.get(r["motif"], _INK)
+        ps, pe = r.get("partner_start"), r.get("partner_end")
+        if ps is not None and pe is not None:
+            if r["motif"] in ("state_repetition", "reflected_state_repetition"):
+                cx, cy = at(*sorted(((r["start"] + r["end"]) / 2, (ps + pe) / 2)))
+                draw.ellipse([cx - 5, cy - 5, cx + 5, cy + 5], outline=colour, width=2)
+            elif "palindromic" in r["motif"]:
+                draw.line([at(r["start"], pe), at(r["end"], ps)], fill=colour, width=2)
+            else:
+                draw.line([at(r["start"], ps), at(r["end"], pe)], fill=colour, width=2)
+    for k, motif in enumerate(kinds):
+        y = split + 4 + k * _ROW_H
+        colour = MOTIF_COLOURS[motif]
+        for r in rows:
+            if r["motif"] != motif:
+                continue
+            spans = [(r["start"], r["end"])]
+            if r.get("partner_start") is not None:
+                spans.append((r["partner_start"], r["partner_end"]))
+            for a, b in spans:   # the interval, and its partner (repeat, mirror, reversal)
+                left = at(a, a)[0]
+                draw.rectangle([left, y + 2, max(at(b, b)[0], left + 2), y + _ROW_H - 3],
+                               fill=colour, outline=_INK)
+        draw.text((x1 + 6, y), motif.replace("_", " "), fill=_INK, font=font)
+    info = dict(meta)
+    info["motifs"] = [{k: r.get(k) for k in ("motif", "start", "end", "partner_start",
+                                              "partner_end")} for r in rows]
+    return SpectrumPicture(canvas, info)

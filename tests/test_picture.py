@@ -161,3 +161,30 @@ def test_png_bytes_round_trip(walk):
     data = clip_picture(walk.slice(0, 100)).png_bytes()
     with Image.open(io.BytesIO(data)) as im:
         assert im.format == "PNG" and "bmsdb" in im.text
+
+
+def test_annotated_triangle_marks_the_walks_motifs(tmp_path):
+    """--annotate: the anti-phase bar spans the walk and the stride stripe is drawn."""
+    import json
+    import subprocess
+    import sys
+
+    from PIL import Image
+
+    from conftest import FIXTURES
+    out = tmp_path / "walk.png"
+    done = subprocess.run([sys.executable, "-m", "bmsdb_cli", "spectrum", str(FIXTURES / "07_01.amc"),
+                           "--view", "triangle", "--annotate", "-o", str(out)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    image = Image.open(out)
+    meta = json.loads(image.text["bmsdb"])
+    assert {"anti_phase", "path_repetition"} <= {m["motif"] for m in meta["motifs"]}
+    pixels = np.asarray(image.convert("RGB"))
+    magenta = np.all(pixels == (255, 0, 160), axis=-1)        # the anti-phase colour
+    x0, _, x1, y1 = meta["box"]
+    rows = np.flatnonzero(magenta[y1:, x0:x1].sum(axis=1) > 0.9 * (x1 - x0))
+    assert rows.size > 0                                       # a bar under the whole axis
+    square = subprocess.run([sys.executable, "-m", "bmsdb_cli", "spectrum", str(FIXTURES / "07_01.amc"),
+                             "--annotate", "-o", str(tmp_path / "sq.png")], capture_output=True, text=True)
+    assert square.returncode == 2 and "triangle" in square.stderr

@@ -8,6 +8,7 @@ from typing import Optional
 import typer
 
 from bmsdb.clip import load_clip
+from bmsdb.errors import ParameterError
 from bmsdb.picture import DEFAULT_THETA_MAX, MAX_SIDE, clip_picture, spectra_picture
 from bmsdb.spectra import MAX_DIRECT_VALUES, clip_spectra
 
@@ -67,6 +68,9 @@ def register(app: typer.Typer) -> None:
         vs_asf: Optional[str] = typer.Option(None, "--vs-asf", help="ASF of CLIP2."),
         fps: Optional[float] = typer.Option(None, "--fps",
                                             help="Frame rate (default: metadata, else 120)."),
+        annotate: bool = typer.Option(False, "--annotate",
+                                      help="Mark the clip's motifs (triangle view): stripes, "
+                                           "repeated states, and a timeline under the axis."),
         json: bool = typer.Option(False, "--json", help="Print a JSON summary."),
     ):
         store = store_of(ctx)
@@ -79,6 +83,12 @@ def register(app: typer.Typer) -> None:
         else:
             picture = clip_picture(clip_a, clip_b, view=view.value, theta_max=theta_max,
                                    **options)
+        if annotate:
+            from bmsdb.motifs import analyse_clip
+            from bmsdb.picture import annotate_motifs
+            if clip_b is not None:
+                raise ParameterError("--annotate marks one clip's motifs; leave out --vs")
+            picture = annotate_motifs(picture, analyse_clip(clip_a).findings)
         picture.save(out)
         if npz is not None:
             spectra.save_npz(npz)
