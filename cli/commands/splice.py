@@ -1,17 +1,20 @@
-"""``bmsdb splice``: splice points between two clips."""
+"""``bmsdb splice`` and ``bmsdb graph build|show|walk``: splice points between
+two clips, motion graphs over many, and random walks through them as AMC."""
 from __future__ import annotations
 
-from typing import Optional
+import sys
+from typing import List, Optional
 
 import typer
 
 from bmsdb.clip import load_clip
 from bmsdb.errors import ParameterError
+from bmsdb.motion_graph import build_graph_file, graph_walk, load_graph
 from bmsdb.splice import (DEFAULT_MIN_SEPARATION_S, DEFAULT_THRESHOLD_DEG, DEFAULT_WINDOW_S,
                           clip_splice_points)
 
 from ..main import store_of
-from ..output import print_json, print_table
+from ..output import print_fields, print_json, print_table
 
 WINDOW_HELP = (f"Matching (and blending) window in seconds, the whole 2w+1 frames "
                f"(default {DEFAULT_WINDOW_S:.3g}: 41 frames at 120 fps).")
@@ -27,8 +30,26 @@ def _joints(text: str):
     return [n.strip() for n in text.split(",") if n.strip()] if "," in text else text
 
 
+def _progress():
+    """A one-line progress report on stderr, only when a person is watching."""
+    if not sys.stderr.isatty():
+        return None
+
+    def report(done, total, what):
+        end = "\n" if done == total else ""
+        print(f"\r{done}/{total} {what}"[:100].ljust(100), end=end, file=sys.stderr, flush=True)
+    return report
+
+
 def register(app: typer.Typer) -> None:
     app.command("splice")(splice)
+    graph = typer.Typer(help="Motion graphs: clips joined at their splice points "
+                             "(also into mirror images), and random walks through them.",
+                        no_args_is_help=True)
+    graph.command("build")(build)
+    graph.command("show")(show)
+    graph.command("walk")(walk)
+    app.add_typer(graph, name="graph")
 
 
 def splice(ctx: typer.Context,
@@ -69,3 +90,76 @@ def splice(ctx: typer.Context,
         return
     print_table(rows, ["from_clip", "from_frame", "to_clip", "to_frame", "mirrored",
                        "distance_deg"])
+
+
+def build(ctx: typer.Context,
+          clips: Optional[List[str]] = typer.Argument(
+              None, help="AMC files or archive names (default: every clip of the archive)."),
+          out: str = typer.Option(..., "-o", "--out", help="Graph file to write (JSON)."),
+          mirrored: bool = typer.Option(True, "--mirrored/--no-mirrored",
+                                        help="Transitions into mirror images too (default on)."),
+          window: float = typer.Option(DEFAULT_WINDOW_S, "--window", help=WINDOW_HELP),
+          threshold: float = typer.Option(DEFAULT_THRESHOLD_DEG, "--threshold",
+                                          help=THRESHOLD_HELP),
+          top: int = typer.Option(0, "--top", help="At most K transitions per pair of clips "
+                                                   "(default 0: all)."),
+          separation: float = typer.Option(DEFAULT_MIN_SEPARATION_S, "--separation",
+                                           help=SEPARATION_HELP),
+          joints: str = typer.Option("paper", "--joints", help=JOINTS_HELP),
+          fps: Optional[float] = typer.Option(None, "--fps", help=FPS_HELP),
+          json: bool = typer.Option(False, "--json", help="Print the summary as JSON.")):
+    """Build a motion graph: splice points between every pair of clips (and each
+    with itself), pieces as nodes, pruned to the largest strongly connected part."""
+    if top < 0:
+        raise ParameterError(f"--top must be 0 (all) or more, got {top}")
+    graph = build_graph_file(clips or [], out, store=store_of(ctx), fps=fps,
+                             progress=_progress(), mirrored=mirrored, window_s=window,
+                             threshold_deg=threshold, min_separation_s=separation,
+                             top_per_pair=top or None, joints=_joints(joints))
+    _render_summary(graph.summary(), json)
+    if not json:
+        typer.echo(f"wrote {out}", err=True)
+
+
+def show(graph_file: str = typer.Argument(..., help="Graph file (from `bmsdb graph build`)."),
+         json: bool = typer.Option(False, "--json", help="Print JSON.")):
+    """Nodes, edges, clips, mirrored edges and total seconds of a motion graph."""
+    _render_summary(load_graph(graph_file).summary(), json)
+
+
+def _render_summary(summary: dict, json: bool) -> None:
+    if json:
+        print_json(summary)
+        return
+    print_fields([("clips", summary["clips"]), ("nodes", summary["nodes"]),
+                  ("edges", summary["edges"]), ("transitions", summary["transitions"]),
+                  ("mirrored_edges", summary["mirrored_edges"]),
+                  ("seconds", summary["seconds"]), ("fps", summary["fps"]),
+                  ("threshold_deg", summary["parameters"]["threshold_deg"]),
+                  ("window_s", round(summary["parameters"]["window_s"], 4)),
+                  ("before_pruning", f"{summary['unpruned'].get('nodes')} nodes, "
+                                     f"{summary['unpruned'].get('edges')} edges")])
+    typer.echo("")
+    print_table(summary["per_clip"])
+
+
+def walk(ctx: typer.Context,
+         graph_file: str = typer.Argument(..., help="Graph file (from `bmsdb graph build`)."),
+         seconds: float = typer.Option(30.0, "--seconds", help="Length of the walk (default 30)."),
+         seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (default: fresh)."),
+         out: str = typer.Option(..., "-o", "--out", help="AMC file to write."),
+         json: bool = typer.Option(False, "--json", help="Print what was written as JSON.")):
+    """Synthesize a random walk through a motion graph: segments joined with their
+    heading and root position aligned, blended over the window, written as AMC
+    (with the skeleton's ASF beside it as OUT.asf when there is none)."""
+    result = graph_walk(graph_file, seconds, out, seed=seed, store=store_of(ctx))
+    if json:
+        print_json(result)
+        return
+    typer.echo(f"wrote {result['amc']}: {result['frames']} frames at {result['fps']:g} fps "
+               f"({result['seconds']:g} s), {result['transitions']} transitions, "
+               f"{result['mirrored_segments']} mirrored segments")
+    if result["asf"]:
+        typer.echo(f"skeleton: {result['asf']} (read it with `bmsdb info {result['amc']}`)")
+    else:
+        typer.echo(f"skeleton: that of clip {result['skeleton']} (give it with --asf)")
