@@ -38,3 +38,12 @@ rm -rf "$OUT/archive"
 import json, sys
 d = json.load(sys.stdin)
 print("07_01 read back from the archive by name: {frames} frames at {fps:g} fps".format(**d))'
+echo
+echo "== splice points and a motion graph: 07_01, its mirror image, 09_06 =="
+"$BIN/bmsdb" splice fixtures/cmu/07_01.amc fixtures/cmu/07_01.amc --mirrored --top 10
+echo "(07_01 into itself a stride on, and into its mirror image half a stride on)"
+"$BIN/bmsdb" graph build fixtures/cmu/07_01.amc fixtures/cmu/09_06.amc -o "$OUT/walk-graph.json"
+echo "(the run 09_06 meets the walk at 31° at best, over the 15° threshold: pruning keeps the walk and its mirror)"
+"$BIN/bmsdb" graph walk "$OUT/walk-graph.json" --seconds 30 --seed 7 -o "$OUT/graph-walk.amc"
+"$BIN/bmsdb" info "$OUT/graph-walk.amc"
+echo "a 30 s walk synthesized from the graph: $OUT/graph-walk.amc (skeleton $OUT/graph-walk.asf)"
