@@ -47,6 +47,7 @@ from .store.folder import ArchiveFolder
 from .store.hdf5 import (QUATERNION_STORAGE, ClipFile, publish, put_derived, sha256_text,
                          write_clip_file)
 from .store.models import Clip as ClipRow
+from .retrieval import check_derived, clip_analysis, store_motifs, update_index
 
 #: progress(done, total, item): called by long operations after each step.
 Progress = Callable[[int, int, str], None]
@@ -81,6 +82,7 @@ class IngestReport:
     failed: list[dict] = field(default_factory=list)
     strict: bool = False
     committed: bool = True
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -89,7 +91,7 @@ class IngestReport:
     def to_dict(self) -> dict:
         return {"ok": self.ok, "committed": self.committed, "strict": self.strict,
                 "files": self.files, "ingested": self.ingested, "skipped": self.skipped,
-                "failed": self.failed}
+                "failed": self.failed, "warnings": self.warnings}
 
 
 def failure(file, exc: BaseException, clip: str | None = None) -> dict:
@@ -134,6 +136,7 @@ def prepare_clip_file(job: IngestJob) -> dict:
         payload = write_clip_file(job.temp_path, clip, asf_text=asf_text,
                                   content_sha256=content, quaternions=job.quaternions,
                                   created_by=CREATED_BY)
+        analysis = clip_analysis(clip)   # motifs and index states, in the worker too
     except BaseException as exc:
         _unlink(job.temp_path)
         if isinstance(exc, (KeyboardInterrupt, SystemExit)):
@@ -141,7 +144,8 @@ def prepare_clip_file(job: IngestJob) -> dict:
         return {"ok": False, "failure": failure(job.amc_path, exc, job.name)}
     return {"ok": True, "content_sha256": content, "payload_sha256": payload,
             "fps": clip.fps, "frames": clip.frames, "skeleton_name": skeleton.name,
-            "asf_text": asf_text, "asf_sha256": asf_sha, "bone_names": list(skeleton.names)}
+            "asf_text": asf_text, "asf_sha256": asf_sha, "bone_names": list(skeleton.names),
+            **analysis}
 
 
 class _InlineExecutor(Executor):
@@ -249,6 +253,7 @@ class Archive:
         self.folder = folder
         self.catalogue = catalogue
         self._skeletons: dict = {}
+        self._to_index: dict = {}   # clips committed by this ingest, for the pose index
 
     # ---- opening ---------------------------------------------------------------
     @classmethod
@@ -371,7 +376,20 @@ class Archive:
                         progress(done, len(files), job.amc_path)
             if strict:
                 self._commit_all_or_nothing(ready, report)
+            self._update_index(report)
         return report
+
+    def _update_index(self, report: IngestReport) -> None:
+        """Add what this ingest committed to the indexes (a cache: should that fail,
+        the index is stale, which ``check`` reports and ``check --repair`` mends)."""
+        added, self._to_index = self._to_index, {}
+        if not added:
+            return
+        try:
+            update_index(self, added)
+        except (BmsdbError, OSError) as exc:
+            report.warnings.append(f"the index was not updated ({exc}); "
+                                   "run 'bmsdb index rebuild'")
 
     def _commit_all_or_nothing(self, ready, report: IngestReport) -> None:
         if report.failed:
@@ -444,8 +462,12 @@ class Archive:
                         payload_sha256=result["payload_sha256"], fps=result["fps"],
                         frames=result["frames"], source=job.source, h5_path=relpath,
                         metadata=job.metadata, skeleton=skeleton)
+                    store_motifs(s, row.id, result["motifs"])
                     added.append({"clip": job.name, "id": row.id, "file": job.amc_path,
-                                  "frames": row.frames, "fps": row.fps})
+                                  "frames": row.frames, "fps": row.fps,
+                                  "motifs": len(result["motifs"].findings)})
+                    self._to_index[row.id] = (job.name, row.fps, row.frames,
+                                              result["index_states"])
                 s.commit()
         except (BmsdbError, SQLAlchemyError, OSError) as exc:
             for job, _ in batch:
@@ -458,6 +480,8 @@ class Archive:
                 exc = StoreError(f"cannot publish the clip file: {exc.strerror}")
             for job, _ in batch:
                 report.failed.append(failure(job.amc_path, exc, job.name))
+            for item in added:
+                self._to_index.pop(item["id"], None)
             return False
         report.ingested.extend(added)
         return True
@@ -536,15 +560,23 @@ class Archive:
                     os.replace(trash, path)
                 raise
             _unlink(trash)
-        return {"clip": name, "id": row.id, "h5_path": row.h5_path, "had_file": had_file}
+            index = "updated"
+            try:
+                update_index(self, {}, removed=[row.id])
+            except (BmsdbError, OSError) as exc:
+                index = f"stale ({exc}); run 'bmsdb index rebuild'"
+        return {"clip": name, "id": row.id, "h5_path": row.h5_path, "had_file": had_file,
+                "index": index}
 
     def check(self, repair: bool = False, progress: Progress | None = None) -> CheckReport:
         """Whether catalogue and files agree (see :mod:`bmsdb.store.check`);
         ``repair`` fixes what is safe and says what it did."""
         if not repair:
-            return check_archive(self.folder, self.catalogue, repair=False, progress=progress)
+            report = check_archive(self.folder, self.catalogue, repair=False, progress=progress)
+            return check_derived(self, report, repair=False)
         with self.folder.write_lock("check --repair"), self.folder.derived_lock():
-            return check_archive(self.folder, self.catalogue, repair=True, progress=progress)
+            report = check_archive(self.folder, self.catalogue, repair=True, progress=progress)
+            return check_derived(self, report, repair=True)
 
     # ---- derived data (a cache, keyed by the parameters that made it) -----------
     def put_derived(self, clip, kind: str, params: dict, arrays: dict) -> None:

@@ -174,8 +174,14 @@ def stillness(z_deg: np.ndarray, fps: float, p: MotifParams) -> list[Finding]:
     for t in range(half, n - half):
         radius[t] = z_deg[t, t - half:t + half + 1].max()
     out = []
+    grown: list[list[int]] = []
     for a, b in _runs(radius < p.still_deg):
-        a, b = max(0, a - half), min(n, b + half)
+        a, b = max(0, a - half), min(n, b + half)   # a still frame stands for its window
+        if grown and a <= grown[-1][1]:
+            grown[-1][1] = b
+        else:
+            grown.append([a, b])
+    for a, b in grown:
         if b - a >= _frames(p.min_still_s, fps):
             inner = radius[a:b][np.isfinite(radius[a:b])]
             out.append(Finding("stillness", a, b, _score(float(inner.mean()), p.still_deg)))
@@ -431,7 +437,7 @@ def detect_motifs(z_deg: np.ndarray, zs_deg: np.ndarray, rapidity_dps: np.ndarra
         symmetric_mask[f.start:f.end] = True
     # symmetric motion makes Z* a copy of Z: its stripes are Z's, not reflections
     reflected = [f for f in reflected if not _explained_reflection(f, paths, anti)
-                 and not _mostly(f, symmetric_mask)]
+                 and not _mostly(f, symmetric_mask) and not _mostly_still(f, still_mask)]
     periodic = paths + anti
     palin = [f for f in palin if not _still_or_periodic(f, still_mask, periodic)]
     palin_anti = [f for f in palin_anti if not _still_or_periodic(f, still_mask, periodic)

@@ -18,7 +18,7 @@ from typing import Callable
 import numpy as np
 from sqlalchemy import delete, select
 
-from .errors import NotFoundError, ParameterError, StoreError
+from .errors import BmsdbError, ParameterError, StoreError
 from .index import ANALYSIS_FPS, INDEX_JOINTS, INDEX_ROOT, DescriptorIndex, PoseIndex, choose_factory
 from .kinematics import mirror_permutation
 from .motifs import DESCRIPTOR_SIZE, MOTIFS, MotifResult, analyse_clip, analysis_frames
@@ -329,3 +329,50 @@ def like_query(archive, clip: str, segment: int | None = None, top: int = 10) ->
                             "start": seg.start_frame, "end": seg.end_frame,
                             "distance": round(float(np.sqrt(d)), 4)})
         return out[:top]
+
+
+# ---- check: motif rows and the index agree with the catalogue ------------------------
+def check_derived(archive, report, repair: bool = False):
+    """Add to a check report: clips without stored motifs, and an index that is
+    missing or out of date; with ``repair``, analyse those clips and rebuild the
+    index. Returns the report."""
+    from .store.check import Problem
+    with archive.catalogue.session() as session:
+        analysed = set(session.scalars(select(Descriptor.clip_id).where(Descriptor.segment_id.is_(None))))
+        rows = list(session.scalars(select(ClipRow).order_by(ClipRow.id)))
+    for row in rows:
+        if row.id in analysed:
+            continue
+        problem = Problem("missing-motifs", row.h5_path, "the clip has no stored motifs",
+                          clip=row.name)
+        if repair:
+            try:
+                clip = archive.load_clip(row.name)
+                with archive.catalogue.session() as session:
+                    store_motifs(session, row.id, analyse_clip(clip))
+                    session.commit()
+                problem.action = "analysed the clip and stored its motifs"
+            except (BmsdbError, OSError) as exc:
+                problem.detail += f"; could not analyse it: {exc}"
+        report.problems.append(problem)
+    status = index_status(archive)
+    if rows and status["stale"]:
+        problem = Problem("stale-index", os.fspath(index_folder(archive)), status["reason"])
+        if repair:
+            rebuild_index(archive)
+            problem.action = "rebuilt the index"
+        report.problems.append(problem)
+    return report
+
+
+
+def clip_motif_document(ref, *, asf=None, fps=None, store=None) -> dict:
+    """``bmsdb motifs`` as data: the stored result for an archive clip (what
+    ingest found), else the analysis of the AMC file."""
+    from .archive import Archive
+    from .clip import load_clip
+    if store is not None and not os.path.exists(os.fspath(ref)) and fps is None \
+            and Archive.exists(store):
+        with Archive.open(store) as archive:
+            return clip_motifs(archive, os.fspath(ref))
+    return analyse_clip(load_clip(ref, asf=asf, fps=fps, store=store)).to_dict()

@@ -32,7 +32,7 @@ app = typer.Typer(
 )
 
 #: Each module in cli/commands/ defines ``register(app)``; add new ones here.
-COMMAND_MODULES = ("clipinfo", "motifs", "archive", "spectrum", "retrieval", "splice")
+COMMAND_MODULES = ("clipinfo", "motifs", "archive", "spectrum", "retrieval", "splice", "serve")
 
 
 @app.callback()
@@ -59,7 +59,8 @@ for _module in COMMAND_MODULES:
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; every BmsdbError becomes one line on stderr and its exit code."""
     try:
-        app(args=argv, prog_name="bmsdb", standalone_mode=False)
+        # without standalone mode, click returns a command's typer.Exit code
+        code = app(args=argv, prog_name="bmsdb", standalone_mode=False)
     except BmsdbError as exc:
         print(f"bmsdb: error: {exc}", file=sys.stderr)
         return exc.exit_code
@@ -76,5 +77,5 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
-    return 0
+    return code if isinstance(code, int) else 0
 

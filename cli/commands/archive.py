@@ -97,12 +97,27 @@ def ls(ctx: typer.Context,
        where: List[str] = typer.Option([], "--where", help="KEY=VALUE: a column (name, "
                                        "subject, fps, frames, duration, skeleton) or a "
                                        "metadata key; repeat to combine."),
+       motif: Optional[str] = typer.Option(None, "--motif", metavar="NAME",
+                                           help="Only clips with this motif (e.g. anti_phase), "
+                                                "with the segments that have it."),
        json: bool = JSON_OPTION):
     """List the clips in the archive."""
     with Archive.open(store_of(ctx)) as archive:
         rows = archive.list_clips(_parse_where(where))
+        if motif is not None:
+            from bmsdb.retrieval import clips_with_motif
+            having = {r["clip"]: r for r in clips_with_motif(archive, motif)}
+            rows = [dict(r, motif=motif, motif_segments=having[r["name"]]["segments"],
+                         motif_count=having[r["name"]]["count"],
+                         motif_best_score=having[r["name"]]["best_score"])
+                    for r in rows if r["name"] in having]
     if json:
         print_json(rows)
+        return
+    if motif is not None:
+        print_table([{"name": r["name"], "frames": r["frames"], "fps": r["fps"],
+                      "segments": r["motif_segments"], "found": r["motif_count"],
+                      "best_score": r["motif_best_score"]} for r in rows])
         return
     print_table([{"id": r["id"], "name": r["name"], "subject": r["subject"],
                   "frames": r["frames"], "fps": r["fps"], "duration_s": r["duration_s"],

@@ -5,8 +5,7 @@ from typing import Optional
 
 import typer
 
-from bmsdb.clip import load_clip
-from bmsdb.motifs import analyse_clip
+from bmsdb.retrieval import clip_motif_document
 
 from ..main import store_of
 from ..output import print_json, print_table
@@ -23,20 +22,19 @@ def register(app: typer.Typer) -> None:
         palindromic repetition, symmetric motion, reflected state / path repetition,
         anti-phase and palindromic anti-phase, each with its interval, partner,
         period and a score in [0, 1]."""
-        loaded = load_clip(clip, asf=asf, fps=fps, store=store_of(ctx))
-        result = analyse_clip(loaded)
+        doc = clip_motif_document(clip, asf=asf, fps=fps, store=store_of(ctx))
         if json:
-            print_json(result.to_dict())
+            print_json(doc)
             return
-        rate = result.fps
+        rate = doc["fps"]
         seconds = lambda f: None if f is None else round(f / rate, 2)  # noqa: E731
-        typer.echo(f"{result.clip}: {result.frames} frames at {rate:g} fps, "
-                   f"{len(result.segments)} segments")
-        print_table([{"segment": k, "from_s": seconds(a), "to_s": seconds(b)}
-                     for k, (a, b) in enumerate(result.segments)])
+        typer.echo(f"{doc['clip']}: {doc['frames']} frames at {rate:g} fps, "
+                   f"{len(doc['segments'])} segments")
+        print_table([{"segment": k, "from_s": seconds(s["start"]), "to_s": seconds(s["end"])}
+                     for k, s in enumerate(doc["segments"])])
         typer.echo("")
-        print_table([{"motif": f.motif, "from_s": seconds(f.start), "to_s": seconds(f.end),
-                      "partner_from_s": seconds(f.partner_start),
-                      "partner_to_s": seconds(f.partner_end),
-                      "period_s": seconds(f.period), "score": round(f.score, 2)}
-                     for f in result.findings])
+        print_table([{"motif": m["motif"], "from_s": seconds(m["start"]), "to_s": seconds(m["end"]),
+                      "partner_from_s": seconds(m["partner_start"]),
+                      "partner_to_s": seconds(m["partner_end"]),
+                      "period_s": seconds(m["period"]), "score": round(m["score"], 2)}
+                     for m in doc["motifs"]])

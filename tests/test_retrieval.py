@@ -1,0 +1,148 @@
+"""Motifs and indexes kept with an archive: stored on ingest, listed, queried,
+removed, rebuilt; a stale index is noticed. On SQLite and on PostgreSQL."""
+from __future__ import annotations
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+from bmsdb.archive import Archive
+from bmsdb.errors import ParameterError, StoreError
+from bmsdb.index import PoseIndex, split_id
+from bmsdb.retrieval import (clips_with_motif, index_folder, index_status, like_query,
+                             motif_query, phrase_query, rebuild_index)
+from bmsdb.store.models import Descriptor, MotifLabel, Segment
+from conftest import FIXTURES
+from test_archive_support import BMSDB, SHEET, db_url, pg_url  # noqa: F401
+
+CLIPS = ("07_01", "09_06", "60_10")
+
+
+def copy_clips(target):
+    """The fixture clips, and the walk's mirror image as 07_90."""
+    import bmsdb
+    target.mkdir()
+    for name in CLIPS:
+        (target / f"{name}.amc").write_bytes((FIXTURES / f"{name}.amc").read_bytes())
+        subject = name.split("_")[0]
+        (target / f"{subject}.asf").write_bytes((FIXTURES / f"{subject}.asf").read_bytes())
+    bmsdb.read_clip(FIXTURES / "07_01.amc").mirrored().write_amc(target / "07_90.amc")
+    return target
+
+
+@pytest.fixture
+def archive(tmp_path, db_url):  # noqa: F811
+    with Archive.init(tmp_path / "archive", db_url=db_url) as a:
+        report = a.ingest([copy_clips(tmp_path / "in")], meta=SHEET)
+        assert report.ok and len(report.ingested) == 4 and not report.warnings
+        yield a
+
+
+def catalogue_rows(archive):
+    with archive.catalogue.session() as s:
+        return {r.id: r.name for r in archive.catalogue.list_clips()}, \
+            s.query(Segment).count(), s.query(MotifLabel).count(), s.query(Descriptor).count()
+
+
+def test_ingest_stores_motifs_and_builds_the_index(archive):
+    clips, segments, labels, descriptors = catalogue_rows(archive)
+    assert segments >= 4 and labels >= 1 and descriptors == segments + 4
+    walks = clips_with_motif(archive, "anti_phase")
+    assert {w["clip"] for w in walks} >= {"07_01", "07_90"}
+    hits = motif_query(archive, "anti_phase")
+    assert hits[0]["clip"] in ("07_01", "07_90") and 0 < hits[0]["score"] <= 1
+    status = index_status(archive)
+    assert status["exists"] and not status["stale"] and status["clips"] == 4
+    # faiss ids are catalogue ids
+    pose = PoseIndex.open(index_folder(archive))
+    import faiss
+    ids = faiss.vector_to_array(pose.index.id_map) if hasattr(pose.index, "id_map") else None
+    assert set(np.unique(split_id(ids)[0])) == set(clips)
+    assert set(pose.entries) == set(clips)
+
+
+def test_phrase_query_over_the_archive(archive):
+    hits = phrase_query(archive, "07_01", 20, 85, reflected=True, tempo=(0.8, 1.25))
+    # the walk's mirror holds the phrase mirrored exactly, in its very place
+    assert hits[0].clip == "07_90" and abs(hits[0].start - 20) <= 4 and hits[0].score > 0.9999
+    assert all(abs(((h.start - 20) / 130) % 1 - 0.5) < 0.15 for h in hits if h.clip == "07_01")
+    plain = phrase_query(archive, "07_01", 20, 85)
+    assert all(h.clip != "07_90" or abs(((h.start - 20) / 130) % 1 - 0.5) < 0.15 for h in plain)
+    with pytest.raises(ParameterError):
+        phrase_query(archive, "07_01", 300, 400)          # past the end of the clip
+
+
+def test_like_query(archive):
+    near = like_query(archive, "07_01", top=3)
+    assert [n["clip"] for n in near][0] == "07_90"       # its mirror: the same motifs
+    assert near[0]["distance"] < 1e-3 < near[1]["distance"]
+    seg = like_query(archive, "60_10", segment=0, top=3)
+    assert seg and all("segment" in s for s in seg)
+    with pytest.raises(ParameterError):
+        like_query(archive, "60_10", segment=99)
+
+
+def test_index_life_cycle(archive):
+    before = index_status(archive)
+    archive.remove("09_06")
+    after = index_status(archive)
+    assert not after["stale"] and after["clips"] == 3 and after["ntotal"] < before["ntotal"]
+    assert not clips_with_motif(archive, "anti_phase") or \
+        all(w["clip"] != "09_06" for w in clips_with_motif(archive, "anti_phase"))
+    # the catalogue changes behind the index's back: noticed, refused, rebuilt
+    with archive.catalogue.session() as s:
+        from sqlalchemy import delete
+        from bmsdb.store.models import Clip
+        s.execute(delete(Clip).where(Clip.name == "60_10"))
+        s.commit()
+    stale = index_status(archive)
+    assert stale["stale"] and "3" in stale["reason"] and "2" in stale["reason"]
+    with pytest.raises(StoreError, match="out of date"):
+        phrase_query(archive, "07_01", 20, 85)
+    report = archive.check()
+    kinds = {p.kind for p in report.problems}
+    assert "stale-index" in kinds and not report.ok
+    repaired = archive.check(repair=True)
+    # the file whose row went is adopted again, analysed again, and indexed again
+    kinds = {p.kind: p for p in repaired.problems}
+    assert kinds["orphan-file"].repaired and kinds["missing-motifs"].repaired
+    assert kinds["stale-index"].repaired and repaired.ok
+    assert not index_status(archive)["stale"] and index_status(archive)["clips"] == 3
+    assert archive.check().ok
+    fresh = rebuild_index(archive)
+    assert fresh["clips"] == 3 and not fresh["stale"]
+
+
+def test_cli_query_and_index_commands(archive, tmp_path):
+    store = str(archive.root)
+
+    def run(*args):
+        return subprocess.run(BMSDB + ["--store", store, *args], capture_output=True, text=True)
+
+    done = run("query", "phrase", "07_01", "--from", "0.2", "--to", "0.7", "--reflected", "--json")
+    assert done.returncode == 0, done.stderr
+    hits = json.loads(done.stdout)["hits"]
+    assert hits and set(hits[0]) == {"clip", "start", "end", "score", "distance_deg",
+                                     "reflected", "reversed", "tempo"}
+    assert all(h["reflected"] for h in hits)
+    motif = json.loads(run("query", "motif", "anti_phase", "--json").stdout)
+    assert motif["hits"][0]["clip"] in ("07_01", "07_90")
+    listed = json.loads(run("ls", "--motif", "anti_phase", "--json").stdout)
+    assert {r["name"] for r in listed} >= {"07_01", "07_90"}
+    like = run("query", "like", "07_01", "--json")
+    assert like.returncode == 0 and json.loads(like.stdout)["hits"]
+    status = run("index", "status", "--json")
+    assert status.returncode == 0 and json.loads(status.stdout)["stale"] is False
+    rebuilt = run("index", "rebuild", "--json")
+    assert rebuilt.returncode == 0 and json.loads(rebuilt.stdout)["clips"] == 4
+    stored = json.loads(run("motifs", "07_01", "--json").stdout)
+    assert stored["clip"] == "07_01" and any(m["motif"] == "anti_phase" for m in stored["motifs"])
+    bad = run("query", "phrase", "07_01", "--start", "10")
+    assert bad.returncode == 2 and "--end" in bad.stderr
+    png = tmp_path / "cross.png"
+    cross = run("cross", "07_01", "09_06", "-o", str(png), "--npz", str(tmp_path / "c.npz"))
+    assert cross.returncode == 0 and png.stat().st_size > 1000
+    data = np.load(tmp_path / "c.npz")
+    assert data["Z"].shape == (316, 141) and data["Zs"].shape == (316, 141)
