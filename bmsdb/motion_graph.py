@@ -535,7 +535,16 @@ def _channels_in_layout(clip: Clip, layout) -> np.ndarray | None:
             return None
         parts.append(clip.motion.values[:, cols[name]])
     values = np.concatenate(parts, axis=1)
-    return np.degrees(values) if clip.motion.angle_unit == "rad" else values
+    if clip.motion.angle_unit != "rad":
+        return values
+    degrees = values.copy()  # the references are in degrees, like amc_values
+    col = 0
+    for _, dofs in layout:
+        for k, d in enumerate(dofs):
+            if d in ("rx", "ry", "rz"):
+                degrees[:, col + k] = np.degrees(values[:, col + k])
+        col += len(dofs)
+    return degrees
 
 
 @dataclass(frozen=True)
@@ -580,7 +589,7 @@ def _radians(values, layout):
     col = 0
     for _, dofs in layout:
         for k, d in enumerate(dofs):
-            if d.startswith("r"):
+            if d in ("rx", "ry", "rz"):
                 values[:, col + k] = np.radians(values[:, col + k])
         col += len(dofs)
     return values
@@ -732,7 +741,8 @@ def euler_from_matrix(m, order: str) -> tuple[np.ndarray, np.ndarray]:
 
     Returns (principal, alternate), each (..., 3): the principal solution has
     the middle angle in [−90°, 90°]; the alternate is (a + π, π − b, c + π), the
-    same rotation. m (..., 3, 3)."""
+    same rotation. At gimbal lock (middle angle ±90°) the first angle is 0.
+    m (..., 3, 3)."""
     p, q, r = (_AXES.index(a) for a in order)
     # +1 for the cyclic orders xyz, yzx, zxy, −1 for the others
     parity = 1.0 if (q - p) % 3 == 1 else -1.0
@@ -740,6 +750,12 @@ def euler_from_matrix(m, order: str) -> tuple[np.ndarray, np.ndarray]:
     b = np.arcsin(np.clip(-parity * m[..., r, p], -1.0, 1.0))
     a = np.arctan2(parity * m[..., r, q], m[..., r, r])
     c = np.arctan2(parity * m[..., q, p], m[..., p, p])
+    # gimbal lock (middle angle ±90°): only a ∓ c is defined; take a = 0 and read c
+    # from the middle axis' column, M·e_q = R_r(c)·e_q
+    locked = np.hypot(m[..., r, q], m[..., r, r]) < 1e-9
+    if np.any(locked):
+        a = np.where(locked, 0.0, a)
+        c = np.where(locked, np.arctan2(-parity * m[..., p, q], m[..., q, q]), c)
     principal = np.stack([a, b, c], axis=-1)
     alternate = np.stack([a + np.pi, np.pi - b, c + np.pi], axis=-1)
     return principal, alternate

@@ -176,6 +176,11 @@ def test_euler_extraction_inverts_every_order_and_both_solutions_are_the_rotatio
         principal, alternate = euler_from_matrix(m, order)
         np.testing.assert_allclose(principal, angles, atol=1e-9)
         np.testing.assert_allclose(euler_to_matrix(alternate, order), m, atol=1e-12)
+        locked = angles[:20].copy()
+        locked[:, 1] = np.where(np.arange(20) % 2, np.pi / 2, -np.pi / 2)  # gimbal lock
+        m = euler_to_matrix(locked, order)
+        np.testing.assert_allclose(euler_to_matrix(euler_from_matrix(m, order)[0], order), m,
+                                   atol=1e-12)
 
 
 def test_bone_angles_for_one_two_and_three_dofs():
@@ -355,3 +360,11 @@ def test_graph_over_the_whole_archive(tmp_path):
     walked = run("--store", store, "graph", "walk", graph_file, "--seconds", "2", "-o", out)
     assert walked.returncode == 0, walked.stderr
     assert bmsdb.read_clip(out, asf=FIXTURES / "07.asf").frames == 240
+
+
+def test_clips_on_different_skeletons_make_no_graph(tmp_path, walk):
+    from bmsdb.errors import SkeletonError
+    from test_splice import skeleton_without
+    lacking = bmsdb.read_clip(skeleton_without(tmp_path, "rthumb"))
+    with pytest.raises(SkeletonError, match="rthumb"):
+        build_motion_graph([walk, lacking])

@@ -188,10 +188,19 @@ def test_reported_distance_is_the_window_mean_recomputed_directly(walk):
 
 def skeleton_without(tmp_path, bone: str):
     """07.asf and 07_01.amc with one leaf bone taken out of both."""
-    asf = (FIXTURES / "07.asf").read_text()
-    blocks = re.split(r"(?m)^(?=\s*begin\s*$)", asf)
-    asf = "".join(b for b in blocks if not re.search(rf"(?m)^\s*name\s+{bone}\s*$", b))
-    head, hierarchy = asf.split(":hierarchy")
+    kept, block = [], None
+    for line in (FIXTURES / "07.asf").read_text().splitlines(True):
+        if line.strip() == "begin" and block is None:
+            block = [line]
+        elif block is not None:
+            block.append(line)
+            if line.strip() == "end":
+                if not any(b.split() == ["name", bone] for b in block):
+                    kept += block
+                block = None
+        else:
+            kept.append(line)
+    head, hierarchy = "".join(kept).split(":hierarchy")
     hierarchy = re.sub(rf"[ \t]+{bone}(?=[ \t]*$)", "", hierarchy, flags=re.M)
     asf = head + ":hierarchy" + hierarchy
     amc = "".join(line for line in (FIXTURES / "07_01.amc").read_text().splitlines(True)
