@@ -22,8 +22,15 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
 
+# Every benchmark, one after another (the phrase-query one builds a 1M-frame archive).
 bench: $(STAMP)
 	$(BIN)/python bench/bench_read.py
+	$(BIN)/python bench/bench_spectra.py
+	$(BIN)/python bench/bench_ingest.py
+	$(BIN)/python bench/motif_eval.py
+	$(BIN)/python bench/bench_query.py
+	$(BIN)/python bench/bench_splice.py
+	$(BIN)/python bench/bench_web.py
 
 clean:
 	rm -rf $(VENV) $(DEMO) build *.egg-info

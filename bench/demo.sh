@@ -39,6 +39,20 @@ import json, sys
 d = json.load(sys.stdin)
 print("07_01 read back from the archive by name: {frames} frames at {fps:g} fps".format(**d))'
 echo
+echo "== motifs the ingest found (stored in the catalogue) =="
+for clip in 07_01 09_06 05_11 60_10; do
+  "$BIN/bmsdb" --store "$OUT/archive" motifs "$clip"
+  echo
+done
+"$BIN/bmsdb" spectrum fixtures/cmu/07_01.amc --view triangle --annotate -o "$OUT/07_01-motifs.png" --json > /dev/null
+echo "the walk's triangle spectrum with its motifs marked: $OUT/07_01-motifs.png"
+echo "clips with anti-phase motion:"
+"$BIN/bmsdb" --store "$OUT/archive" ls --motif anti_phase
+echo
+echo "== a reflected phrase query: where else is 07_01's first step (0.2-0.7 s) danced mirrored? =="
+"$BIN/bmsdb" --store "$OUT/archive" query phrase 07_01 --from 0.2 --to 0.7 --reflected --tempo 0.75-1.33 --top 5
+echo "(hits half a stride on are the other foot's steps)"
+echo
 echo "== splice points and a motion graph: 07_01, its mirror image, 09_06 =="
 "$BIN/bmsdb" splice fixtures/cmu/07_01.amc fixtures/cmu/07_01.amc --mirrored --top 10
 echo "(07_01 into itself a stride on, and into its mirror image half a stride on)"

@@ -178,12 +178,16 @@ def test_check_finds_and_repairs_what_is_safe(filled):
 
     report = filled.check()
     kinds = sorted(p.kind for p in report.problems)
-    assert kinds == ["missing-file", "orphan-file", "orphan-file", "temp-file"]
+    # the index was built from the catalogue before the damage: it is stale too
+    assert kinds == ["missing-file", "orphan-file", "orphan-file", "stale-index", "temp-file"]
     assert not report.ok and report.verified == 1
 
     repaired = filled.check(repair=True)
-    actions = {p.path: p.action for p in repaired.problems}
+    actions = {p.path: p.action for p in repaired.problems if p.kind != "missing-motifs"}
     assert repaired.ok
+    # the adopted clip lost its motif rows with its catalogue row: analysed again
+    assert [(p.kind, p.clip) for p in repaired.problems if p.kind == "missing-motifs"] == [
+        ("missing-motifs", "09_06")]
     assert actions["clips/05_11.h5"] == "dropped the catalogue row"
     assert actions["clips/09_06.h5"].startswith("adopted")
     assert actions["clips/stray.h5"].startswith("quarantined")
