@@ -1,0 +1,89 @@
+// Shared helpers of the bmsdb pages: API calls, formatting, motif colours.
+"use strict";
+
+class ApiError extends Error {
+  constructor(status, body) {
+    super((body && body.message) || `HTTP ${status}`);
+    this.status = status;
+    this.body = body;
+  }
+}
+
+const bmsdb = {
+  // GET a JSON endpoint; a 4xx/5xx becomes an ApiError carrying the server's message.
+  async json(url, options) {
+    const response = await fetch(url, options);
+    let body = null;
+    try { body = await response.json(); } catch (e) { body = null; }
+    if (!response.ok) throw new ApiError(response.status, body);
+    return body;
+  },
+
+  async bytes(url) {
+    const response = await fetch(url);
+    if (!response.ok) {
+      let body = null;
+      try { body = await response.json(); } catch (e) { body = null; }
+      throw new ApiError(response.status, body);
+    }
+    return response.arrayBuffer();
+  },
+
+  query(params) {
+    const q = new URLSearchParams();
+    for (const [k, v] of Object.entries(params)) {
+      if (v === undefined || v === null || v === "") continue;
+      if (Array.isArray(v)) v.forEach((x) => q.append(k, x)); else q.append(k, v);
+    }
+    const s = q.toString();
+    return s ? `?${s}` : "";
+  },
+
+  clipApi(name) { return `/api/clips/${encodeURIComponent(name)}`; },
+
+  clipPage(name, sel) {
+    return `/clip/${encodeURIComponent(name)}` + (sel ? `#sel=${sel[0]}-${sel[1]}` : "");
+  },
+
+  seconds(s, digits = 2) { return `${Number(s).toFixed(digits)} s`; },
+
+  el(tag, attrs = {}, ...children) {
+    const node = document.createElement(tag);
+    for (const [k, v] of Object.entries(attrs)) {
+      if (v === undefined || v === null || v === false) continue;
+      if (k === "class") node.className = v;
+      else if (k === "text") node.textContent = v;
+      else if (k.startsWith("on")) node.addEventListener(k.slice(2), v);
+      else if (k === "dataset") Object.assign(node.dataset, v);
+      else node.setAttribute(k, v === true ? "" : v);
+    }
+    for (const c of children) {
+      if (c === null || c === undefined) continue;
+      node.append(c instanceof Node ? c : document.createTextNode(String(c)));
+    }
+    return node;
+  },
+
+  // One colour per motif (DESIGN.md §4), the same on every page.
+  MOTIF_COLOURS: {
+    stillness: "#7f7f7f",
+    state_repetition: "#d62728",
+    path_repetition: "#ff7f0e",
+    palindromic_repetition: "#8c564b",
+    symmetric: "#17becf",
+    reflected_state_repetition: "#1f77b4",
+    reflected_path_repetition: "#2ca02c",
+    anti_phase: "#9467bd",
+    palindromic_anti_phase: "#e377c2",
+  },
+
+  motifLabel(m) { return m.replace(/_/g, " "); },
+
+  showError(where, error) {
+    const box = typeof where === "string" ? document.getElementById(where) : where;
+    if (!box) return;
+    box.textContent = error instanceof ApiError
+      ? `${error.message} (HTTP ${error.status})` : String(error.message || error);
+    box.hidden = false;
+  },
+};
