@@ -185,13 +185,17 @@ def test_poses_json_and_bytes_are_the_clip_positions(client, archive):
     assert r.headers["x-bmsdb-frames"] == "316"
     got = np.frombuffer(r.content, "<f4").reshape(316, -1, 3)
     assert np.allclose(got, positions, atol=1e-5)
+    r = client.get("/api/clips/07_01/poses?format=f32&max=100")   # a long clip, decimated
+    assert (r.headers["x-bmsdb-step"], r.headers["x-bmsdb-frames"]) == ("4", "79")
+    assert np.allclose(np.frombuffer(r.content, "<f4").reshape(79, -1, 3), positions[::4], atol=1e-5)
+    assert get_json(client, "/api/clips/07_01/poses?start=100&max=10")["step"] == 22
     # the CMU convention the page draws by: Y up, metres (a person ~1.7 m tall)
     assert 1.4 < got[:, data["bones"].index("head"), 1].mean() < 2.0
 
 
 @pytest.mark.parametrize("query", ["start=0&end=317", "start=100&end=100", "start=-1&end=5",
                                    "start=400", "step=0", "step=-2", "start=abc",
-                                   "end=1.5", "format=xml"])
+                                   "end=1.5", "format=xml", "max=0", "max=x"])
 def test_poses_bad_ranges(client, query):
     assert_refused(client, f"/api/clips/07_01/poses?{query}", 400)
 

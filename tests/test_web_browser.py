@@ -130,6 +130,13 @@ def test_clip_page_spectrum_poses_query_and_cross(browser, site):
     first = browser.execute_script("return document.getElementById('player').toDataURL()")
     browser.execute_script("setFrame(150)")
     assert browser.execute_script("return document.getElementById('player').toDataURL()") != first
+    # a long clip's poses come decimated: the nearest sample stands for a frame
+    same = browser.execute_async_script(
+        "const done = arguments[arguments.length - 1];"
+        "bmsdb.bytes(api + '/poses?format=f32&max=50').then(a => { const p = makePoses(page.info, a);"
+        " const f = (q, t) => Array.from(q.frame(t)); done(p.step === 7 && p.frames === 316"
+        " && JSON.stringify(f(p, 150)) === JSON.stringify(f(page.poses, 147))); });")
+    assert same
     ActionChains(browser).click_and_hold(player).move_by_offset(80, 0).release().perform()  # turn the view
     assert browser.execute_script("return page.camera.yaw") != pytest.approx(browser.execute_script(
         "return page.poses.heading(0) + 0.6"))

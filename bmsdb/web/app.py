@@ -163,12 +163,15 @@ def create_app(service: BrowserService, *, warm: bool = True,
 
     def poses(request: Request):
         view, positions, frames = service.poses(_name(request), _int(request, "start"),
-                                                _int(request, "end"), _int(request, "step", 1))
+                                                _int(request, "end"), _int(request, "step", 1),
+                                                _int(request, "max"))
         kind = request.query_params.get("format", "json")
         if kind == "f32":  # what the page takes: little-endian float32, (frames, bones, 3)
             return Response(positions.astype("<f4").tobytes(), media_type="application/octet-stream",
                             headers={"X-Bmsdb-Frames": str(len(frames)),
                                      "X-Bmsdb-Bones": str(len(view.bones)),
+                                     "X-Bmsdb-Start": str(frames.start),
+                                     "X-Bmsdb-Step": str(frames.step),
                                      "Cache-Control": "no-cache"})
         if kind != "json":
             raise ParameterError(f"format must be json or f32, got {kind!r}")

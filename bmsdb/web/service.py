@@ -374,8 +374,9 @@ class BrowserService:
         return Rendered(png, _picture_metadata(picture, png))
 
     def poses(self, name: str, start: int | None = None, end: int | None = None,
-              step: int = 1) -> tuple[ClipView, np.ndarray, range]:
-        """Bone end positions of frames range(start, end, step): (view, (n, B, 3), frames)."""
+              step: int = 1, max_poses: int | None = None) -> tuple[ClipView, np.ndarray, range]:
+        """Bone end positions of frames range(start, end, step): (view, (n, B, 3), frames).
+        ``max_poses``: widen the step until at most that many poses come back."""
         view = self.view(name)
         start = 0 if start is None else start
         end = view.frames if end is None else end
@@ -384,6 +385,10 @@ class BrowserService:
                                  clip=name)
         if step < 1:
             raise ParameterError(f"step must be at least 1, got {step}", clip=name)
+        if max_poses is not None:
+            if max_poses < 1:
+                raise ParameterError(f"max must be at least 1, got {max_poses}", clip=name)
+            step = max(step, -(-(end - start) // max_poses))
         frames = range(start, end, step)
         return view, view.positions[start:end:step], frames
 

@@ -4,6 +4,8 @@
 "use strict";
 
 const MOTIF_ORDER = Object.keys(bmsdb.MOTIF_COLOURS);
+// Poses the page holds at most per clip: longer clips come a sample every few frames.
+const MAX_POSES = 36000;
 
 const page = {
   name: decodeURIComponent(location.pathname.replace(/^\/clip\//, "")),
@@ -57,14 +59,14 @@ async function load() {
   page.figures.cross = figure("cross-figure", "cross");
   // all at once: the server builds the clip's view once for all of them
   const info = bmsdb.json(api);
-  const poses = bmsdb.bytes(`${api}/poses?format=f32`);
+  const poses = Promise.all([info, posesOf(api)]);
   const tri = loadSpectrum(page.figures.tri, spectrumUrl("triangle"));
   const sq = loadSpectrum(page.figures.sq, spectrumUrl("square"));
   const motifs = bmsdb.json(`${api}/motifs`);
   try {
     page.info = await info;
     showHeader(page.info);
-    page.poses = new Poses(page.name, page.info.fps, skeletonOf(page.info), new Float32Array(await poses));
+    page.poses = makePoses(...(await poses));
     initPlayer();
     window.bmsdbTimings.player = performance.now();
     await Promise.all([tri, sq]);
@@ -93,6 +95,15 @@ async function load() {
   document.body.dataset.motifs = "1";
 }
 
+function posesOf(url) {
+  return bmsdb.bytes(`${url}/poses${bmsdb.query({ format: "f32", max: MAX_POSES })}`);
+}
+
+function makePoses(info, answer) {
+  const step = Number(answer.headers.get("X-Bmsdb-Step")) || 1;
+  return new Poses(info.name, info.fps, skeletonOf(info), new Float32Array(answer.data), info.frames, step);
+}
+
 function skeletonOf(info) {
   return new Skeleton(info.skeleton_bones, info.parents, info.bone_twins);
 }
@@ -108,8 +119,8 @@ async function otherPoses(name) {
   if (name === page.name) return page.poses;
   if (!page.others.has(name)) {
     const url = bmsdb.clipApi(name);
-    const [info, data] = await Promise.all([bmsdb.json(url), bmsdb.bytes(`${url}/poses?format=f32`)]);
-    page.others.set(name, new Poses(name, info.fps, skeletonOf(info), new Float32Array(data)));
+    const [info, answer] = await Promise.all([bmsdb.json(url), posesOf(url)]);
+    page.others.set(name, makePoses(info, answer));
   }
   return page.others.get(name);
 }
@@ -313,8 +324,9 @@ function drawPlayer() {
     page.camera.target = [pose[0], 0.9, pose[2]];
   } else if (!page.centre) {
     let x = 0, z = 0;
-    for (let t = 0; t < p.frames; t++) { x += p.frame(t)[0]; z += p.frame(t)[2]; }
-    page.centre = [x / p.frames, 0.9, z / p.frames];
+    for (let t = 0; t < p.frames; t += p.step) { x += p.frame(t)[0]; z += p.frame(t)[2]; }
+    const n = Math.ceil(p.frames / p.step);
+    page.centre = [x / n, 0.9, z / n];
   }
   if (!$("follow").checked) page.camera.target = page.centre;
   drawFigure($("player"), pose, p.skeleton, page.camera, { groundSize: 4 });

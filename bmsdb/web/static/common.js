@@ -19,6 +19,7 @@ const bmsdb = {
     return body;
   },
 
+  // GET binary data: {data: ArrayBuffer, headers}.
   async bytes(url) {
     const response = await fetch(url);
     if (!response.ok) {
@@ -26,7 +27,7 @@ const bmsdb = {
       try { body = await response.json(); } catch (e) { body = null; }
       throw new ApiError(response.status, body);
     }
-    return response.arrayBuffer();
+    return { data: await response.arrayBuffer(), headers: response.headers };
   },
 
   query(params) {

@@ -15,19 +15,24 @@ class Skeleton {
   }
 }
 
-// A clip's poses: one Float32Array of frames × bones × 3.
+// A clip's poses: one Float32Array of samples × bones × 3, a sample every
+// `step` frames (long clips come decimated, so the page stays light).
 class Poses {
-  constructor(name, fps, skeleton, data) {
+  constructor(name, fps, skeleton, data, frames = null, step = 1) {
     this.name = name;
     this.fps = fps;
     this.skeleton = skeleton;
     this.data = data;
-    this.frames = Math.floor(data.length / (skeleton.count * 3));
+    this.step = step;
+    this.samples = Math.floor(data.length / (skeleton.count * 3));
+    this.frames = frames || this.samples * step;
   }
 
+  // the pose at frame t (the nearest sample)
   frame(t) {
     const n = this.skeleton.count * 3;
-    return this.data.subarray(t * n, (t + 1) * n);
+    const k = Math.min(this.samples - 1, Math.max(0, Math.round(t / this.step)));
+    return this.data.subarray(k * n, (k + 1) * n);
   }
 
   // The pose at frame t turned about the vertical so that the hips' left
