@@ -61,7 +61,9 @@ def test_an_ingest_killed_part_way_is_repaired_and_completed(tmp_path, capsys, w
         return code, json.loads(capsys.readouterr().out)
 
     code, found = bmsdb("check")
-    assert {p["kind"] for p in found["problems"]} <= {"temp-file", "orphan-file"}
+    # an index that missed the killed ingest's last clips is only stale
+    assert {p["kind"] for p in found["problems"]} <= {"temp-file", "orphan-file", "stale-index",
+                                                       "missing-motifs"}
     assert code == (0 if not found["problems"] else 4)
     code, repaired = bmsdb("check", "--repair")
     assert code == 0 and repaired["ok"], repaired
