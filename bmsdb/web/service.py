@@ -15,14 +15,14 @@ Caching (all in memory, nothing is written to the archive — the server is read
 
 A :meth:`BrowserService.warm` pass (the server runs it in a background thread at
 start) fills the pictures and positions of every clip while the budget lasts,
-then the missing motif analyses; requests from the page always go first.
+then the missing motif analyses, one step at a time; a request from the page
+waits at most for the step under way (:class:`ComputeGate`).
 """
 from __future__ import annotations
 
 import io
 import json
 import logging
-import math
 import threading
 from collections import OrderedDict
 from contextlib import contextmanager
