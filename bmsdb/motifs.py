@@ -57,7 +57,7 @@ MOTIFS = ("stillness", "state_repetition", "path_repetition", "palindromic_repet
 class MotifParams:
     """Thresholds, in degrees (equivalent angle) and seconds."""
 
-    analysis_fps: float = 60.0        # spectra are computed at about this rate
+    analysis_fps: float = 30.0        # spectra are computed at about this rate
     still_deg: float = 5.0
     min_still_s: float = 0.5
     path_deg: float = 10.0
@@ -198,10 +198,12 @@ def diagonal_runs(angle: np.ndarray, limit_deg: float, min_len: int, min_lag: in
     n = angle.shape[0]
     found = []
     for lag in range(min_lag, n - min_len + 1):
-        d = _smooth(np.diagonal(angle, lag), smooth)
-        for a, b in _runs(d < limit_deg):
+        d = np.diagonal(angle, lag)
+        if d.min() >= limit_deg:      # most lags: nothing under the limit at all
+            continue
+        for a, b in _runs(_smooth(d, smooth) < limit_deg):
             if b - a >= min_len:
-                found.append((lag, a, b, float(np.diagonal(angle, lag)[a:b].mean())))
+                found.append((lag, a, b, float(d[a:b].mean())))
     return _suppress_neighbours(found)
 
 
@@ -218,15 +220,15 @@ def anti_diagonal_runs(angle: np.ndarray, limit_deg: float, min_len: int, reach:
     found = []
     for k in range(2 * min_len, 2 * n - 2 * min_len):
         # anti-diagonal k: pairs (i, k - i); flipped column n-1-(k-i)
-        offset = (n - 1) - k
-        d = np.diagonal(flipped, offset)
         i0 = max(0, k - (n - 1))
         count = (k + 1) // 2 - i0          # elements with i < k - i
         if count < min_len:
             continue
-        d = d[:count]
-        sm = _smooth(d, smooth)
-        for a, b in _runs(sm < limit_deg):
+        d = np.diagonal(flipped, (n - 1) - k)[:count]
+        # the run must reach the axis: the innermost samples must be low already
+        if d[max(0, count - 2 * reach - smooth):].min() >= limit_deg:
+            continue
+        for a, b in _runs(_smooth(d, smooth) < limit_deg):
             gap = (k - (i0 + b - 1)) - (i0 + b - 1)   # j - i at the inner end
             if b - a >= min_len and gap <= 2 * reach:
                 found.append((k, i0 + a, i0 + b, float(d[a:b].mean())))
@@ -555,22 +557,31 @@ def _chain(a: Finding, b: Finding) -> Finding:
 
 
 # ---- segmentation --------------------------------------------------------------
+SEGMENT_FPS = 10.0   # phrases last seconds: their boundaries need no finer time
+
+
 def novelty(z_deg: np.ndarray, fps: float, kernel_s: float = 2.0) -> np.ndarray:
     """Foote novelty along the identity axis: a Gaussian-tapered checkerboard kernel
-    slid along the diagonal of the similarity 1 − θ/90°. (N, N) -> (N,), in [0, 1]."""
+    slid along the diagonal of the similarity 1 − θ/90°. (N, N) -> (N,), in [0, 1].
+    Computed on block means at about SEGMENT_FPS and spread back to every frame."""
     n = z_deg.shape[0]
-    half = max(2, _frames(kernel_s / 2, fps))
+    step = max(1, int(round(fps / SEGMENT_FPS)))
+    m = -(-n // step)
     sim = 1.0 - np.clip(z_deg, 0, 90) / 90.0
+    pad = m * step - n
+    if step > 1:   # block means: (m·step)² -> m²
+        sim = np.pad(sim, ((0, pad), (0, pad)), mode="edge")
+        sim = sim.reshape(m, step, m, step).mean(axis=(1, 3))
+    half = max(2, _frames(kernel_s / 2, fps / step))
     x = np.arange(-half, half) + 0.5
     taper = np.exp(-0.5 * (x / (0.5 * half)) ** 2)
     checker = np.outer(np.sign(x), np.sign(x)) * np.outer(taper, taper)
     checker /= np.abs(checker).sum()
     padded = np.pad(sim, half, mode="reflect")
-    out = np.empty(n)
-    for t in range(n):
-        block = padded[t:t + 2 * half, t:t + 2 * half]
-        out[t] = float((block * checker).sum())
-    out = np.clip(out, 0, None)
+    coarse = np.array([float((padded[t:t + 2 * half, t:t + 2 * half] * checker).sum())
+                       for t in range(m)])
+    coarse = np.clip(coarse, 0, None)
+    out = np.repeat(coarse, step)[:n]
     return out / out.max() if out.max() > 0 else out
 
 
@@ -581,8 +592,17 @@ def segment(z_deg: np.ndarray, fps: float, params: MotifParams | None = None) ->
     n = z_deg.shape[0]
     curve = novelty(z_deg, fps, p.segment_kernel_s)
     gap = _frames(p.min_segment_s, fps)
-    peaks = [t for t in range(1, n - 1)
-             if curve[t] >= curve[t - 1] and curve[t] > curve[t + 1] and curve[t] >= p.novelty_threshold]
+    # a plateau of the spread-back curve peaks at its middle
+    peaks = []
+    t = 1
+    while t < n - 1:
+        u = t
+        while u + 1 < n and curve[u + 1] == curve[t]:
+            u += 1
+        if curve[t] > curve[t - 1] and (u + 1 >= n or curve[u] > curve[u + 1]) \
+                and curve[t] >= p.novelty_threshold:
+            peaks.append((t + u) // 2)
+        t = u + 1
     cuts: list[int] = []
     for t in sorted(peaks, key=lambda t: -curve[t]):
         if t < gap or n - t < gap or any(abs(t - c) < gap for c in cuts):

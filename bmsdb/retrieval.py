@@ -103,16 +103,20 @@ def rebuild_index(archive, progress: Progress | None = None, factory: str | None
     return index_status(archive)
 
 
-def _rebuild(archive, progress, factory) -> None:
+def _rebuild(archive, progress, factory, known: dict | None = None) -> None:
+    """Build the indexes; ``known``: index states already computed (by an ingest's
+    workers), id -> (name, fps, frames, states), so those clips are not read again."""
     rows = archive.catalogue.list_clips()
+    known = known or {}
     states = {}
-    skeleton = None
     for k, row in enumerate(rows):
-        clip = archive.load_clip(row.name)
-        skeleton = skeleton or clip.skeleton
-        q, _ = clip.states(INDEX_JOINTS, INDEX_ROOT)
-        states[row.id] = (row, q[analysis_frames(clip.frames, clip.fps, ANALYSIS_FPS)]
-                          .astype(np.float32))
+        if row.id in known:
+            states[row.id] = (row, known[row.id][3])
+        else:
+            clip = archive.load_clip(row.name)
+            q, _ = clip.states(INDEX_JOINTS, INDEX_ROOT)
+            states[row.id] = (row, q[analysis_frames(clip.frames, clip.fps, ANALYSIS_FPS)]
+                              .astype(np.float32))
         if progress:
             progress(k + 1, len(rows), row.name)
     pose = _new_pose_index(archive, [s for _, s in states.values()], factory)
@@ -158,7 +162,7 @@ def update_index(archive, added: dict[int, tuple], removed=()) -> None:
     with index_lock(archive):
         folder = index_folder(archive)
         if not PoseIndex.exists(folder):
-            _rebuild(archive, None, None)
+            _rebuild(archive, None, None, known=added)
             return
         pose = PoseIndex.open(folder)
         catalogue = archive.catalogue.checksum()
