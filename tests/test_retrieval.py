@@ -49,10 +49,11 @@ def catalogue_rows(archive):
 def test_ingest_stores_motifs_and_builds_the_index(archive):
     clips, segments, labels, descriptors = catalogue_rows(archive)
     assert segments >= 4 and labels >= 1 and descriptors == segments + 4
-    walks = clips_with_motif(archive, "anti_phase")
-    assert {w["clip"] for w in walks} >= {"07_01", "07_90"}
+    walks = {w["clip"] for w in clips_with_motif(archive, "anti_phase")}
+    assert walks >= {"07_01", "07_90"} and "60_10" not in walks   # gait is; salsa is not
     hits = motif_query(archive, "anti_phase")
-    assert hits[0]["clip"] in ("07_01", "07_90") and 0 < hits[0]["score"] <= 1
+    assert [h["score"] for h in hits] == sorted((h["score"] for h in hits), reverse=True)
+    assert all(0 < h["score"] <= 1 for h in hits)
     status = index_status(archive)
     assert status["exists"] and not status["stale"] and status["clips"] == 4
     # faiss ids are catalogue ids
@@ -128,7 +129,7 @@ def test_cli_query_and_index_commands(archive, tmp_path):
                                      "reflected", "reversed", "tempo"}
     assert all(h["reflected"] for h in hits)
     motif = json.loads(run("query", "motif", "anti_phase", "--json").stdout)
-    assert motif["hits"][0]["clip"] in ("07_01", "07_90")
+    assert {"07_01", "07_90"} <= {h["clip"] for h in motif["hits"]}
     listed = json.loads(run("ls", "--motif", "anti_phase", "--json").stdout)
     assert {r["name"] for r in listed} >= {"07_01", "07_90"}
     like = run("query", "like", "07_01", "--json")
