@@ -2,29 +2,14 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 
-import numpy as np
-
-
-def _plain(value):
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, np.generic):
-        return _plain(value.item())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+from bmsdb.plain import to_plain
 
 
 def print_json(data) -> None:
     """One JSON document on stdout (NaN/inf become null)."""
-    sys.stdout.write(json.dumps(_plain(data), indent=2, ensure_ascii=False) + "\n")
+    sys.stdout.write(json.dumps(to_plain(data, nan_as_none=True), indent=2, ensure_ascii=False) + "\n")
 
 
 def print_table(rows: list[dict], columns: list[str] | None = None) -> None:

@@ -40,6 +40,7 @@ from ..clip import Clip
 from ..errors import FormatVersionError, IntegrityError, ParameterError, StoreError
 from ..io.amc import Motion
 from ..io.asf import parse_asf
+from ..plain import to_plain
 from ..skeleton import Skeleton
 from .encoding import decode_decimal, encode_decimal
 
@@ -372,7 +373,7 @@ def canonical_params(params: dict) -> str:
     if not isinstance(params, dict):
         raise ParameterError("derived-data parameters must be a dict")
     try:
-        return json.dumps(_plain(params), sort_keys=True, separators=(",", ":"),
+        return json.dumps(to_plain(params), sort_keys=True, separators=(",", ":"),
                           allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise ParameterError(f"derived-data parameters must be plain JSON data: {exc}") from None
@@ -454,20 +455,8 @@ def _unlink(path) -> None:
         pass
 
 
-def _plain(value):
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
 def _json(value) -> str:
-    return json.dumps(_plain(value), sort_keys=True, ensure_ascii=False, allow_nan=False)
+    return json.dumps(to_plain(value), sort_keys=True, ensure_ascii=False, allow_nan=False)
 
 
 def get_derived_from(path, kind: str, params: dict) -> dict[str, np.ndarray] | None:
