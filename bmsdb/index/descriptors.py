@@ -62,15 +62,20 @@ class DescriptorIndex:
         self.folder.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(self.path.name + f".tmp-{os.getpid()}")
         meta = self.folder / f"descriptors-{self.kind}.json"
+        meta_tmp = meta.with_name(meta.name + f".tmp-{os.getpid()}")
         try:
             faiss.write_index(self.index, str(tmp))
+            # the metadata too under a temporary name: a crash must not leave it empty
+            meta_tmp.write_text(json.dumps({"format": FORMAT, "format_version": FORMAT_VERSION,
+                                            "kind": self.kind, "dim": self.dim,
+                                            "ntotal": self.ntotal}))
             os.replace(tmp, self.path)
-            meta.write_text(json.dumps({"format": FORMAT, "format_version": FORMAT_VERSION,
-                                        "kind": self.kind, "dim": self.dim, "ntotal": self.ntotal}))
-        except OSError as exc:
+            os.replace(meta_tmp, meta)
+        except (OSError, RuntimeError) as exc:  # faiss reports a failed write as RuntimeError
             tmp.unlink(missing_ok=True)
-            raise StoreError(f"cannot write the descriptor index: {exc.strerror}",
-                             file=str(self.path)) from None
+            meta_tmp.unlink(missing_ok=True)
+            raise StoreError(f"cannot write the descriptor index: "
+                             f"{getattr(exc, 'strerror', None) or exc}", file=str(self.path)) from None
 
     @classmethod
     def open(cls, folder, kind: str, dim: int) -> "DescriptorIndex":
@@ -79,7 +84,13 @@ class DescriptorIndex:
         meta_path = folder / f"descriptors-{kind}.json"
         if not meta_path.exists():
             return cls(folder, kind, dim)
-        meta = json.loads(meta_path.read_text())
+        try:
+            meta = json.loads(meta_path.read_text())
+            if not isinstance(meta, dict):
+                raise ValueError("not a JSON object")
+        except (OSError, ValueError) as exc:
+            raise StoreError(f"unreadable descriptor index metadata: {exc}",
+                             file=str(meta_path)) from None
         if int(meta.get("format_version", 0)) > FORMAT_VERSION:
             raise FormatVersionError(f"descriptor index format {meta['format_version']} is newer "
                                      f"than this bmsdb reads ({FORMAT_VERSION})", file=str(meta_path))
@@ -87,5 +98,5 @@ class DescriptorIndex:
             return cls(folder, kind, dim)  # descriptors changed shape: start again
         try:
             return cls(folder, kind, dim, faiss.read_index(str(folder / f"descriptors-{kind}.faiss")))
-        except RuntimeError as exc:
+        except (RuntimeError, OSError) as exc:
             raise StoreError(f"unreadable descriptor index: {exc}", file=str(meta_path)) from None
