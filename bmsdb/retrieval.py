@@ -18,7 +18,7 @@ from typing import Callable
 import numpy as np
 from sqlalchemy import delete, select
 
-from .errors import BmsdbError, ParameterError, StoreError
+from .errors import BmsdbError, FormatVersionError, ParameterError, StoreError
 from .index import ANALYSIS_FPS, INDEX_JOINTS, INDEX_ROOT, DescriptorIndex, PoseIndex, choose_factory
 from .kinematics import mirror_permutation
 from .motifs import DESCRIPTOR_SIZE, MOTIFS, MotifResult, analyse_clip, analysis_frames
@@ -73,13 +73,41 @@ def index_folder(archive) -> Path:
 def index_lock(archive):
     """One writer of the index files at a time (two ingests may run at once)."""
     folder = index_folder(archive)
-    folder.mkdir(parents=True, exist_ok=True)
-    with open(folder / ".lock", "a+") as fh:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fh = open(folder / ".lock", "a+")
+    except OSError as exc:  # e.g. a read-only archive
+        raise StoreError(f"cannot lock the index: {exc.strerror}", file=os.fspath(folder)) from None
+    with fh:
         fcntl.flock(fh, fcntl.LOCK_EX)
         try:
             yield
         finally:
             fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _index_writer_active(archive) -> bool:
+    """Whether an index writer holds the lock now (then its temp files are live)."""
+    try:
+        fd = os.open(index_folder(archive) / ".lock", os.O_RDONLY)
+    except OSError:
+        return False  # no lock file: nobody ever wrote an index here
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return False
+    except OSError:
+        return True
+    finally:
+        os.close(fd)  # closing releases the probe's lock
+
+
+def index_temp_files(archive) -> list[Path]:
+    """Files an index save left under temporary names (``*.tmp-PID``): debris
+    when no index writer is at work."""
+    folder = index_folder(archive)
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.iterdir() if ".tmp-" in p.name)
 
 
 def _descriptor_indexes(archive) -> dict[str, DescriptorIndex]:
@@ -359,7 +387,8 @@ def check_derived(archive, report, repair: bool = False):
             except (BmsdbError, OSError) as exc:
                 problem.detail += f"; could not analyse it: {exc}"
         report.problems.append(problem)
-    status = index_status(archive)
+    _check_index_debris(archive, report, repair)
+    status = _index_state(archive)
     if rows and status["stale"]:
         problem = Problem("stale-index", os.fspath(index_folder(archive)), status["reason"])
         if repair:
@@ -367,6 +396,51 @@ def check_derived(archive, report, repair: bool = False):
             problem.action = "rebuilt the index"
         report.problems.append(problem)
     return report
+
+
+def _check_index_debris(archive, report, repair: bool) -> None:
+    """Temp files of an index save that died; deleted under the index lock."""
+    from .store.check import Problem
+    if repair:
+        with index_lock(archive):
+            for path in index_temp_files(archive):
+                path.unlink(missing_ok=True)
+                report.problems.append(Problem("temp-file", _relative(archive, path),
+                                               "left by an interrupted index save",
+                                               action="deleted"))
+    elif not _index_writer_active(archive):
+        for path in index_temp_files(archive):
+            report.problems.append(Problem("temp-file", _relative(archive, path),
+                                           "left by an interrupted index save"))
+
+
+def _relative(archive, path: Path) -> str:
+    return path.relative_to(archive.root).as_posix()
+
+
+def _index_state(archive) -> dict:
+    """index_status, and also stale when the index files cannot be read or disagree
+    (a save that died between renames) or the descriptor indexes miss or keep
+    what the catalogue does not: a cache to rebuild, not an error. A newer
+    format is still refused (FormatVersionError)."""
+    try:
+        status = index_status(archive)
+        if status["stale"]:
+            return status
+        with archive.catalogue.session() as session:
+            stored = {"segments": set(), "clips": set()}
+            for kind, id_, _ in _stored_descriptors(session):
+                stored[kind].add(int(id_))
+        indexes = _descriptor_indexes(archive)
+        for kind, ids in stored.items():
+            if set(indexes[kind].ids().tolist()) != ids:
+                return {**status, "stale": True,
+                        "reason": f"the {kind} descriptor index disagrees with the catalogue"}
+        return status
+    except FormatVersionError:
+        raise
+    except StoreError as exc:
+        return {"exists": True, "stale": True, "reason": f"the index is damaged ({exc.message})"}
 
 
 

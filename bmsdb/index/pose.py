@@ -211,10 +211,10 @@ class PoseIndex:
             (self.folder / ("pose.json" + tmp)).write_text(json.dumps(meta))
             for name in paths:  # the json last: it names what the others hold
                 os.replace(self.folder / (name + tmp), self.folder / name)
-        except OSError as exc:
+        except (OSError, RuntimeError) as exc:  # faiss reports a failed write as RuntimeError
             for name in paths:
                 (self.folder / (name + tmp)).unlink(missing_ok=True)
-            raise StoreError(f"cannot write the pose index: {exc.strerror}",
+            raise StoreError(f"cannot write the pose index: {getattr(exc, 'strerror', None) or exc}",
                              file=str(self.folder)) from None
 
     @classmethod
@@ -244,11 +244,17 @@ class PoseIndex:
             states = np.load(folder / "pose-states.npy")
         except (RuntimeError, OSError, ValueError) as exc:
             raise StoreError(f"unreadable pose index: {exc}", file=str(folder)) from None
-        entries = {int(c["clip_id"]): ClipEntry(**c) for c in meta["clips"]}
-        out = cls(folder, meta["factory"], tuple(meta["joints"]), np.array(meta["twins"]),
-                  index, states, entries, meta.get("checksum", ""))
+        try:
+            entries = {int(c["clip_id"]): ClipEntry(**c) for c in meta["clips"]}
+            out = cls(folder, meta["factory"], tuple(meta["joints"]), np.array(meta["twins"]),
+                      index, states, entries, meta.get("checksum", ""))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StoreError(f"unreadable pose index metadata: {exc!r}", file=str(meta_path)) from None
+        # The three files are renamed one by one: a save that died in between
+        # leaves them disagreeing (in size, or in the kind of faiss index).
         if out.ntotal != sum(e.count for e in entries.values()) or \
-                states.shape[0] != out.ntotal:
+                states.shape[0] != out.ntotal or \
+                type(index) is not type(out._empty_index(out.factory)):
             raise StoreError("the pose index files disagree with each other; rebuild it",
                              file=str(folder))
         return out
