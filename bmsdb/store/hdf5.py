@@ -174,11 +174,24 @@ def payload_sha256(header: dict, values: np.ndarray, quaternions: np.ndarray | N
 
 
 # ---- reading -----------------------------------------------------------------
+#: What h5py and the decoders raise when a file is damaged (bit flips, truncation):
+#: a broken B-tree is a KeyError, a bad attribute an OSError, a flipped string a
+#: UnicodeDecodeError, flipped JSON a ValueError.
+_DAMAGE = (OSError, KeyError, ValueError, TypeError, RuntimeError, UnicodeError)
+
+
+def _damaged(path, exc: BaseException) -> StoreError:
+    return StoreError(f"cannot read the clip file, it is damaged ({type(exc).__name__}: {exc}); "
+                      "run `bmsdb check`", file=path)
+
+
 class ClipFile:
     """A clip file opened for reading; use it as a context manager.
 
     Raises :class:`FormatVersionError` when a group was written by a newer
-    format, :class:`StoreError` when the file is not a readable clip file.
+    format, :class:`StoreError` when the file is not a readable clip file;
+    whatever h5py raises on a damaged file inside the ``with`` block leaves it
+    as a :class:`StoreError` naming the file.
     """
 
     def __init__(self, path):
@@ -195,8 +208,10 @@ class ClipFile:
             for group in (self._h5, self._group("motion"), self._group("skeleton"),
                           self._group("derived")):
                 check_format_version(group, self.path)
-        except BaseException:
+        except BaseException as exc:
             self._h5.close()
+            if isinstance(exc, _DAMAGE):
+                raise _damaged(self.path, exc) from exc
             raise
 
     def _group(self, name: str) -> h5py.Group:
@@ -211,8 +226,10 @@ class ClipFile:
     def __enter__(self) -> "ClipFile":
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, exc, tb) -> None:
         self.close()
+        if isinstance(exc, _DAMAGE):
+            raise _damaged(self.path, exc) from exc
 
     # ---- what the root says -------------------------------------------------
     @property
