@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
+import os
 import re
 from contextlib import contextmanager
 from datetime import datetime, timezone
 from typing import Iterator
+from urllib.parse import quote
 
 from sqlalchemy import create_engine, event, func, select
 from sqlalchemy.engine import Engine, make_url
@@ -42,6 +44,7 @@ def make_engine(url: str) -> Engine:
     parsed = _with_installed_driver(parsed)
     try:
         if parsed.get_backend_name() == "sqlite":
+            parsed = _read_only_sqlite(parsed)
             engine = create_engine(parsed, connect_args={"timeout": BUSY_TIMEOUT_S})
             event.listen(engine, "connect", _sqlite_on_connect)
         else:
@@ -63,6 +66,29 @@ def _with_installed_driver(url):
     return url
 
 
+def _read_only_sqlite(url):
+    """A SQLite file in a folder this process cannot write (a read-only archive:
+    permissions, or a read-only mount) opened read-only, so it can still be read.
+    WAL mode needs a writable -shm file beside the database: when the -wal and
+    -shm files are there (a writer left them) SQLite reads them read-only;
+    when not, nobody can be writing through this folder, and ``immutable``
+    tells SQLite so (it then takes no locks)."""
+    path = url.database
+    if not path or path == ":memory:" or path.startswith("file:") or not os.path.isfile(path):
+        return url
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.access(path, os.W_OK) and os.access(folder, os.W_OK):
+        return url
+    has_wal = os.path.exists(path + "-wal") and os.path.exists(path + "-shm")
+    mode = "mode=ro" if has_wal else "mode=ro&immutable=1"
+    return url.set(database=f"file:{quote(os.path.abspath(path))}?{mode}",
+                   query={**url.query, "uri": "true"})
+
+
+def _is_read_only(url) -> bool:
+    return bool(url.database) and url.database.startswith("file:") and "mode=ro" in url.database
+
+
 def _sqlite_on_connect(dbapi_connection, _record) -> None:
     cursor = dbapi_connection.cursor()
     cursor.execute("PRAGMA foreign_keys=ON")
@@ -73,7 +99,7 @@ def _sqlite_on_connect(dbapi_connection, _record) -> None:
 
 
 def enable_wal(engine: Engine) -> None:
-    if engine.dialect.name == "sqlite":
+    if engine.dialect.name == "sqlite" and not _is_read_only(engine.url):
         with engine.connect() as conn:
             mode = conn.exec_driver_sql("PRAGMA journal_mode=WAL").scalar()
         if str(mode).lower() != "wal":

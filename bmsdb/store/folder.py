@@ -193,12 +193,19 @@ class ArchiveFolder:
             yield
 
     def writer_active(self) -> bool:
-        """Whether another process holds the write lock right now."""
+        """Whether another process holds the write lock right now (probed through
+        a read-only descriptor, so a read-only archive has no writer)."""
         try:
-            with self.write_lock("check"):
-                return False
-        except StoreError:
-            return True
+            fd = os.open(self.locks_dir / "write", os.O_RDONLY)
+        except OSError:
+            return False  # no lock file: no writer ever locked it
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return False
+        except OSError as exc:
+            return exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN)
+        finally:
+            os.close(fd)  # closing releases the probe's lock
 
     @contextmanager
     def derived_lock(self):
