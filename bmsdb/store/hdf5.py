@@ -31,6 +31,7 @@ import hashlib
 import json
 import os
 import re
+import uuid
 from pathlib import Path
 
 import h5py
@@ -73,7 +74,7 @@ def write_clip_file(path, clip: Clip, *, asf_text: str, content_sha256: str,
                              sha256_text(asf_text), quaternions)
     payload = payload_sha256(header, motion.values, quats, translation, asf_text)
     try:
-        with h5py.File(path, "w", locking=False, track_order=True) as h5:
+        with _in_memory_file() as h5:
             h5.attrs.update({"format": FORMAT, "format_version": FORMAT_VERSION,
                              "name": clip.name, "fps": clip.fps, "frames": motion.frames,
                              "content_sha256": content_sha256, "payload_sha256": payload,
@@ -86,10 +87,32 @@ def write_clip_file(path, clip: Clip, *, asf_text: str, content_sha256: str,
             _dataset(h5, "translation", translation).attrs["unit"] = "m"
             _write_skeleton(h5.create_group("skeleton"), clip.skeleton, asf_text)
             h5.create_group("derived").attrs["format_version"] = FORMAT_VERSION
-        fsync_file(path)
+            image = _file_image(h5)
+        write_file_bytes(path, image)
     except OSError as exc:
         raise StoreError(f"cannot write clip file: {exc}", file=path, clip=clip.name) from None
     return payload
+
+
+def _in_memory_file() -> h5py.File:
+    """A new HDF5 file in memory only. Files are built there and written out by
+    :func:`write_file_bytes`, so HDF5 never writes to disk itself: with HDF5 2.0,
+    closing a file whose writes failed (a full disk) crashes the process."""
+    return h5py.File(f"bmsdb-{uuid.uuid4().hex}.h5", "w", driver="core", backing_store=False,
+                     track_order=True)
+
+
+def _file_image(h5: h5py.File) -> bytes:
+    h5.flush()
+    return h5.id.get_file_image()
+
+
+def write_file_bytes(path, data: bytes) -> None:
+    """Write a new file and fsync it; a full disk is an OSError (EFBIG, ENOSPC)."""
+    with open(path, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 def _write_motion(group: h5py.Group, motion: Motion) -> None:
@@ -411,7 +434,7 @@ def put_derived(path, temp_path, kind: str, params: dict, arrays: dict) -> None:
     path, temp_path = os.fspath(path), os.fspath(temp_path)
     with ClipFile(path) as source:  # checks the versions before anything is written
         try:
-            with h5py.File(temp_path, "w", locking=False, track_order=True) as out:
+            with _in_memory_file() as out:
                 _copy_except(source._h5, out, skip=f"/derived/{kind}/{key}")
                 entry = out.require_group(f"derived/{kind}").create_group(key)
                 out[f"derived/{kind}"].attrs["format_version"] = FORMAT_VERSION
@@ -419,7 +442,8 @@ def put_derived(path, temp_path, kind: str, params: dict, arrays: dict) -> None:
                                     "params": canonical_params(params)})
                 for name, array in arrays.items():
                     _dataset(entry, name, array)
-            fsync_file(temp_path)
+                image = _file_image(out)
+            write_file_bytes(temp_path, image)
         except OSError as exc:
             _unlink(temp_path)
             raise StoreError(f"cannot write derived data: {exc}", file=path) from None
