@@ -130,8 +130,11 @@ def _smooth(x: np.ndarray, width: int) -> np.ndarray:
     if width <= 1 or x.size == 0:
         return x.astype(np.float64)
     kernel = np.ones(width)
-    num = np.convolve(x, kernel, mode="same")
-    den = np.convolve(np.ones_like(x, dtype=np.float64), kernel, mode="same")
+    # numpy's mode="same" is as long as the longer input: slice the full
+    # convolution instead, so a clip shorter than the window keeps its length
+    start = (width - 1) // 2
+    num = np.convolve(x, kernel)[start:start + x.size]
+    den = np.convolve(np.ones(x.size), kernel)[start:start + x.size]
     return num / den
 
 
