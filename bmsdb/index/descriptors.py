@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FormatVersionError, StoreError
+from .pose import write_index
 
 FORMAT = "bmsdb-descriptor-index"
 FORMAT_VERSION = 1
@@ -58,13 +59,12 @@ class DescriptorIndex:
         return d[0], i[0]
 
     def save(self) -> None:
-        import faiss
         self.folder.mkdir(parents=True, exist_ok=True)
         tmp = self.path.with_name(self.path.name + f".tmp-{os.getpid()}")
         meta = self.folder / f"descriptors-{self.kind}.json"
         meta_tmp = meta.with_name(meta.name + f".tmp-{os.getpid()}")
         try:
-            faiss.write_index(self.index, str(tmp))
+            write_index(self.index, tmp)
             # the metadata too under a temporary name: a crash must not leave it empty
             meta_tmp.write_text(json.dumps({"format": FORMAT, "format_version": FORMAT_VERSION,
                                             "kind": self.kind, "dim": self.dim,

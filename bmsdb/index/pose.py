@@ -57,6 +57,16 @@ def choose_factory(n_vectors: int) -> str:
     return f"IVF{nlist},Flat"
 
 
+def write_index(index, path) -> None:
+    """A faiss index to a file, written by Python: faiss's own writer reports a
+    failed final flush (a full disk) only on stderr and leaves a truncated file,
+    where this raises OSError."""
+    import faiss
+    data = faiss.serialize_index(index)
+    with open(path, "wb") as fh:
+        fh.write(memoryview(data))
+
+
 @dataclass
 class ClipEntry:
     """Where one clip's analysis frames sit in the index."""
@@ -196,7 +206,6 @@ class PoseIndex:
     # ---- files -----------------------------------------------------------------
     def save(self) -> None:
         """Write the three files under temporary names, then rename each."""
-        import faiss
         self.folder.mkdir(parents=True, exist_ok=True)
         tmp = f".tmp-{os.getpid()}"
         meta = {"format": FORMAT, "format_version": FORMAT_VERSION, "factory": self.factory,
@@ -205,7 +214,7 @@ class PoseIndex:
                 "ntotal": self.ntotal, "clips": [asdict(e) for e in self.entries.values()]}
         paths = {"pose.faiss": None, "pose-states.npy": None, "pose.json": None}
         try:
-            faiss.write_index(self.index, str(self.folder / ("pose.faiss" + tmp)))
+            write_index(self.index, self.folder / ("pose.faiss" + tmp))
             with open(self.folder / ("pose-states.npy" + tmp), "wb") as fh:
                 np.save(fh, self.states)
             (self.folder / ("pose.json" + tmp)).write_text(json.dumps(meta))
