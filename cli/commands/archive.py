@@ -80,6 +80,8 @@ def ingest(ctx: typer.Context,
     for f in report.failed:
         where = f["file"] if f["line"] is None else f"{f['file']}:{f['line']}"
         typer.echo(f"bmsdb: failed: {where}: {f['message']}", err=True)
+    for warning in report.warnings:  # e.g. the index was not updated: say so, also in a table
+        typer.echo(f"bmsdb: warning: {warning}", err=True)
     if json:
         print_json(report.to_dict())
     else:
