@@ -72,11 +72,14 @@ def query_phrase(ctx: typer.Context,
 
 
 def _clip_fps(archive, clip) -> float:
-    try:
-        return archive.describe(clip)["fps"]
-    except Exception:  # an AMC path: read it for its frame rate
-        from bmsdb.clip import load_clip
-        return load_clip(clip).fps
+    """The clip's frame rate: the catalogue's for an archive clip (its file is
+    read, and any damage reported, by the query), else the AMC file's."""
+    with archive.catalogue.session() as session:
+        row = archive.catalogue.clip_by_name(session, clip)
+        if row is not None:
+            return row.fps
+    from bmsdb.clip import load_clip
+    return load_clip(clip).fps
 
 
 @query_app.command("motif")
