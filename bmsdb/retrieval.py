@@ -23,6 +23,7 @@ from .index import ANALYSIS_FPS, INDEX_JOINTS, INDEX_ROOT, DescriptorIndex, Pose
 from .kinematics import mirror_permutation
 from .motifs import DESCRIPTOR_SIZE, MOTIFS, MotifResult, analyse_clip, analysis_frames
 from .query import DEFAULT_MAX_DEG, Hit, make_phrase, search_phrase
+from .store.catalogue import checksum_of
 from .store.models import Clip as ClipRow
 from .store.models import Descriptor, MotifLabel, Segment
 
@@ -155,7 +156,9 @@ def _rebuild(archive, progress, factory, known: dict | None = None) -> None:
     with archive.catalogue.session() as session:
         for kind, id_, vector in _stored_descriptors(session):
             descriptors[kind].add([id_], vector[None])
-    pose.checksum = archive.catalogue.checksum()
+    # the checksum of the rows indexed, not of the catalogue now: a clip an
+    # ingest committed meanwhile makes the index stale, so that ingest adds it
+    pose.checksum = checksum_of((row.id, row.payload_sha256) for row in rows)
     for d in descriptors.values():
         d.save()
     pose.save()

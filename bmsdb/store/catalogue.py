@@ -243,12 +243,16 @@ class Catalogue:
 
     def checksum(self) -> str:
         """A hash of every clip's id and payload: what an index was built from."""
-        h = hashlib.sha256()
         with self.session() as s:
-            for clip_id, payload in s.execute(select(Clip.id, Clip.payload_sha256)
-                                              .order_by(Clip.id)):
-                h.update(f"{clip_id}:{payload}\n".encode())
-        return h.hexdigest()
+            return checksum_of(s.execute(select(Clip.id, Clip.payload_sha256).order_by(Clip.id)))
+
+
+def checksum_of(clips) -> str:
+    """:meth:`Catalogue.checksum` of (id, payload sha256) pairs in id order."""
+    h = hashlib.sha256()
+    for clip_id, payload in clips:
+        h.update(f"{clip_id}:{payload}\n".encode())
+    return h.hexdigest()
 
 
 _CMU_SUBJECT = re.compile(r"^0*(\d+)_")
@@ -270,5 +274,5 @@ def database_error(exc: SQLAlchemyError) -> StoreError:
     return StoreError(f"catalogue database error: {orig or exc}")
 
 
-__all__ = ["Catalogue", "make_engine", "enable_wal", "describe_url", "WHERE_COLUMNS",
+__all__ = ["Catalogue", "checksum_of", "make_engine", "enable_wal", "describe_url", "WHERE_COLUMNS",
            "database_error", "subject_of"]
