@@ -250,10 +250,23 @@ def open_pose_index(archive) -> PoseIndex:
     if not status["exists"]:
         raise StoreError("the archive has no pose index yet; run 'bmsdb index rebuild'",
                          file=os.fspath(index_folder(archive)))
-    if status["stale"]:
+    pose = PoseIndex.open(index_folder(archive))
+    if status["stale"] and not _behind_by_additions(archive, pose):
         raise StoreError(f"the pose index is out of date ({status['reason']}); "
                          "run 'bmsdb index rebuild'", file=os.fspath(index_folder(archive)))
-    return PoseIndex.open(index_folder(archive))
+    return pose
+
+
+def _behind_by_additions(archive, pose: PoseIndex) -> bool:
+    """Whether every clip the index holds is in the catalogue with the payload it
+    was indexed with, i.e. the index only lacks clips committed since: what an
+    ingest at work leaves until its end. Such an index answers queries (without
+    the newest clips) instead of refusing them for the whole ingest."""
+    with archive.catalogue.session() as session:
+        now = {i: p for i, p in session.execute(select(ClipRow.id, ClipRow.payload_sha256))}
+    if not set(pose.entries) <= set(now):
+        return False
+    return checksum_of((i, now[i]) for i in sorted(pose.entries)) == pose.checksum
 
 
 # ---- queries ------------------------------------------------------------------------
