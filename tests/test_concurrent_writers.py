@@ -66,11 +66,9 @@ class Readers:
         if process.poll() is None:
             return False
         code, out, err = finish(process)
-        stale = "the pose index is out of date" in err  # a query between commit and index update
-        assert code == 0 or (code == 4 and stale), err
-        if code == 0:
-            json.loads(out)
-            self.cli_runs += 1
+        assert code == 0, err   # also between an ingest's commits and its index update
+        json.loads(out)
+        self.cli_runs += 1
         return True
 
     def close(self) -> None:
@@ -113,30 +111,34 @@ def run_writers(store: Path, batches: list[list[Path]], readers: Readers,
     return {"reports": reports, "refused": refused}
 
 
-def _check_landed(store: Path, batches, references, result) -> None:
-    everything = {p.stem for batch in batches for p in batch}
-    ingested = [c["clip"] for r in result["reports"].values() for c in r["ingested"]]
-    assert sorted(ingested) == sorted(everything), ingested   # each once, by one writer
+def _check_landed(store: Path, expected: set[str], ingested: list[str], references) -> None:
+    assert sorted(ingested) == sorted(expected), ingested   # each once, by one writer
     # nothing corrupt, nothing half-present, index agrees; each clip exactly once
     names = assert_whole(store, references, "after the writers")
-    assert sorted(names) == sorted(everything)
+    assert sorted(names) == sorted(expected)
+
+
+def _ingested(result) -> list[str]:
+    return [c["clip"] for r in result["reports"].values() for c in r["ingested"]]
 
 
 def test_two_ingests_at_once_into_one_sqlite_archive(tmp_path):
     variants = make_variants(tmp_path / "in", per_source=5)
-    shared = variants[-1]   # in both batches: it must land once, the other skips it
-    batches = [variants[:5] + [shared], variants[5:9] + [shared]]
+    first, shared = variants[0], variants[-1]
+    # two batches with a clip in both: it must land once, the other skips it
+    batches = [variants[1:5] + [shared], variants[5:9] + [shared]]
     references = _References(variants)
     store = tmp_path / "archive"
-    Archive.init(store).close()
-    readers = Readers(store, phrase_clip=None)
+    with Archive.init(store) as archive:   # a first clip, so phrase queries have one
+        assert archive.ingest([first]).ok
+    readers = Readers(store, phrase_clip=first.stem)
     result = run_writers(store, batches, readers)
     print(f"sqlite: refused {result['refused']}, reader counts {readers.counts[:3]}..."
           f"{readers.counts[-3:]}, CLI reads {readers.cli_runs}")
-    _check_landed(store, batches, references, result)
+    _check_landed(store, {p.stem for p in variants}, _ingested(result) + [first.stem], references)
     skipped = [s["clip"] for r in result["reports"].values() for s in r["skipped"]]
     assert skipped == [shared.stem]
-    assert readers.counts == sorted(readers.counts) and readers.cli_runs >= 1
+    assert readers.counts == sorted(readers.counts) and readers.cli_runs >= 2
 
 
 def test_four_ingests_into_one_postgresql_catalogue(tmp_path, pg_url):  # noqa: F811
@@ -152,10 +154,8 @@ def test_four_ingests_into_one_postgresql_catalogue(tmp_path, pg_url):  # noqa: 
     result = run_writers(store, batches, readers)
     print(f"postgresql: refused {result['refused']}, reader counts {readers.counts[:3]}..."
           f"{readers.counts[-3:]}, CLI reads {readers.cli_runs}")
-    ingested = [c["clip"] for r in result["reports"].values() for c in r["ingested"]]
-    assert sorted(ingested + [variants[0].stem]) == sorted({p.stem for p in variants})
-    names = assert_whole(store, references, "after four writers")
-    assert sorted(names) == sorted(p.stem for p in variants)
+    _check_landed(store, {p.stem for p in variants}, _ingested(result) + [variants[0].stem],
+                  references)
     assert readers.counts == sorted(readers.counts) and readers.counts[-1] == len(variants)
     assert any(1 < n < len(variants) for n in readers.counts), "no read happened mid-ingest"
     assert readers.cli_runs >= 2
@@ -190,3 +190,29 @@ def test_an_index_rebuild_while_an_ingest_commits_leaves_the_index_fresh(tmp_pat
         status = index_status(archive)
         assert not status["stale"] and status["clips"] == 3, status
     assert_whole(store, _References(variants), "after the rebuild and the ingest")
+
+
+def test_a_phrase_query_during_an_ingest_is_answered_from_the_index_so_far(tmp_path):
+    """Between an ingest's first commit and its index update (at its end) the
+    index lacks the new clips: queries are answered without them, not refused."""
+    variants = make_variants(tmp_path / "in", per_source=2)
+    store = tmp_path / "archive"
+    with Archive.init(store) as archive:
+        assert archive.ingest(variants[:1]).ok
+    answers = []
+
+    def progress(done, total, name):   # after each commit of the ingest below
+        answers.append(finish(start(store, "query", "phrase", variants[0].stem, "--start", "0",
+                                    "--end", "30", "--json")))
+
+    with Archive.open(store) as archive:
+        assert archive.ingest(variants[1:], progress=progress).ok
+    assert len(answers) == 3
+    for code, out, err in answers:
+        assert code == 0, err
+        hits = {h["clip"] for h in json.loads(out)["hits"]}
+        assert hits <= {variants[0].stem}, hits   # only what the index held then
+    # once the ingest is done, the same query finds the copies too
+    code, out, err = finish(start(store, "query", "phrase", variants[0].stem, "--start", "0",
+                                  "--end", "30", "--json"))
+    assert code == 0 and variants[1].stem in {h["clip"] for h in json.loads(out)["hits"]}
