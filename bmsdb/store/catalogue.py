@@ -15,7 +15,7 @@ from datetime import datetime, timezone
 from typing import Iterator
 from urllib.parse import quote
 
-from sqlalchemy import create_engine, event, func, select
+from sqlalchemy import create_engine, event, false, func, select
 from sqlalchemy.engine import Engine, make_url
 from sqlalchemy.exc import ArgumentError, NoSuchModuleError, OperationalError, SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
@@ -26,6 +26,8 @@ from .models import ArchiveInfo, Clip, Skeleton, Subject
 #: Seconds a connection waits for another writer before giving up (SQLite).
 BUSY_TIMEOUT_S = 60
 
+#: Conditions one listing takes (SQLite's expression depth is 1000).
+MAX_WHERE = 100
 #: ``--where`` keys that are catalogue columns; any other key is a metadata key.
 WHERE_COLUMNS = {
     "id": (Clip.id, int), "name": (Clip.name, str), "clip": (Clip.name, str),
@@ -156,6 +158,8 @@ class Catalogue:
     # ---- lookups -----------------------------------------------------------------
     @staticmethod
     def clip_by_name(session: Session, name: str) -> Clip | None:
+        if "\x00" in name:  # no clip is named so (a file name cannot hold NUL), and
+            return None      # PostgreSQL's driver refuses the string with a ValueError
         return session.scalars(select(Clip).where(Clip.name == name)).one_or_none()
 
     @staticmethod
@@ -218,6 +222,8 @@ class Catalogue:
         """Clips in id order, filtered by ``(key, value)`` pairs (all must hold).
         A key is a column (``WHERE_COLUMNS``) or else a metadata key; values are
         plain data, bound as parameters, never SQL text."""
+        if len(where or ()) > MAX_WHERE:  # SQLite refuses deep expressions: say so first
+            raise ParameterError(f"at most {MAX_WHERE} --where conditions, got {len(where)}")
         query = select(Clip).outerjoin(Clip.subject).join(Clip.skeleton).order_by(Clip.id)
         for key, value in where or []:
             query = query.where(self._condition(key, value))
@@ -226,12 +232,18 @@ class Catalogue:
 
     @staticmethod
     def _condition(key: str, value: str):
+        if "\x00" in key or "\x00" in value:
+            # plain data that matches nothing: PostgreSQL stores no NUL in text or
+            # JSON, its driver refuses such strings, and SQLite's JSON paths fail on them
+            return false()
         if key in WHERE_COLUMNS:
             column, kind = WHERE_COLUMNS[key]
             try:
                 typed = kind(value)
             except ValueError:
                 raise ParameterError(f"--where {key}={value!r}: {key} takes a number") from None
+            if kind is int and not -(1 << 63) <= typed < (1 << 63):
+                return false()  # no row holds it (and SQLite's driver would overflow)
             return column == typed
         if not key:
             raise ParameterError("--where needs KEY=VALUE with a non-empty KEY")
