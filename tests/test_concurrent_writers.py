@@ -79,31 +79,36 @@ class Readers:
 
 def run_writers(store: Path, batches: list[list[Path]], readers: Readers,
                 rebuilds: bool = True, deadline_s: float = 150) -> dict:
-    """Start one ingest per batch at once (plus ``index rebuild`` runs), rerun
-    each refused ingest until it lands; poll readers meanwhile."""
+    """Start one ingest per batch at once (plus ``index rebuild`` runs); run each
+    refused ingest again once a writer has finished, as a user would; poll
+    readers meanwhile."""
     pending = {k: start(store, "ingest", *batch, "--json") for k, batch in enumerate(batches)}
     rebuild = start(store, "index", "rebuild", "--json") if rebuilds else None
     refused = {k: 0 for k in pending}
+    waiting: list[int] = []
     reports = {}
     deadline = time.monotonic() + deadline_s
     with Archive.open(store) as archive:
-        while pending:
+        while pending or waiting:
             assert time.monotonic() < deadline, f"writers still running: {list(pending)}"
             readers.poll(archive)
             for k, process in list(pending.items()):
                 if process.poll() is None:
                     continue
                 report = outcome_of(*finish(process))
+                del pending[k]
                 if report is None:
-                    refused[k] += 1   # a user runs it again once the other is done
-                    pending[k] = start(store, "ingest", *batches[k], "--json")
+                    refused[k] += 1
+                    waiting.append(k)
                 else:
                     reports[k] = report
-                    del pending[k]
+            if waiting and not pending:   # the writer is done: the next may go
+                k = waiting.pop(0)
+                pending[k] = start(store, "ingest", *batches[k], "--json")
             if rebuild is not None and rebuild.poll() is not None:
                 code, _, err = finish(rebuild)
                 assert code == 0, err
-                rebuild = start(store, "index", "rebuild", "--json") if pending else None
+                rebuild = start(store, "index", "rebuild", "--json") if pending or waiting else None
             time.sleep(0.05)
         if rebuild is not None:
             assert finish(rebuild)[0] == 0

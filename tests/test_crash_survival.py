@@ -170,12 +170,13 @@ class Outcome:
             return None
 
 
-def run_and_kill(args: list[str], kill_after: float | None, prefix=BMSDB) -> Outcome:
+def run_and_kill(args: list[str], kill_after: float | None, prefix=BMSDB, env=None) -> Outcome:
     """Run a bmsdb command in a process group of its own; SIGKILL the whole group
     (driver, forkserver, workers) after ``kill_after`` seconds unless it ended."""
     started = time.monotonic()
     process = subprocess.Popen(list(prefix) + args, cwd=ROOT, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+                               stderr=subprocess.PIPE, text=True, start_new_session=True,
+                               env=env)
     try:
         out, err = process.communicate(timeout=kill_after)
         killed = False
@@ -305,8 +306,9 @@ def test_commands_killed_at_random_moments_leave_a_repairable_whole_archive(tmp_
     # each kind of command was killed, and each also ran to its end
     assert all(stats.kills[k] >= KILLS // 10 for k in stats.kills), stats
     assert all(stats.finished[k] >= 1 for k in stats.finished), stats
-    # the kills landed where they leave work for the repair
-    assert {"temp-file", "stale-index"} <= set(stats.repairs), stats.repairs
+    # some kills landed where they leave work for the repair (which kinds depends
+    # on timing; the kill-point test below reaches each kind for certain)
+    assert stats.repairs, stats
 
 
 # ---- every kill point, deterministically ------------------------------------------
@@ -342,52 +344,71 @@ sys.exit(code)
 '''
 
 
-def kill_points(base: Path, work: Path, args: list[str], references, expected) -> int:
+def kill_points(base: Path, work: Path, args: list[str], references, expected,
+                repaired: dict) -> int:
     """Kill ``bmsdb ARGS`` at each of its kill points in turn, on a fresh copy
     of the archive at ``base``; repair, check whole, and check the clips are
-    one of the ``expected`` sets. Returns how many kill points there were."""
+    one of the ``expected`` sets. Returns how many kill points there were;
+    counts the problems repaired by kind into ``repaired``."""
     import shutil
-    at = 0
-    while True:
-        at += 1
+    from concurrent.futures import ThreadPoolExecutor
+
+    def run(at: int):
         store = work / f"kill-{at}"
         shutil.copytree(base, store)
-        os.environ["BMSDB_KILL_AT"] = str(at)
-        try:
-            outcome = run_and_kill(["--store", str(store)] + args, None,
-                                   prefix=[sys.executable, "-c", KILL_POINTS])
-        finally:
-            del os.environ["BMSDB_KILL_AT"]
-        context = f"{' '.join(args[:2])} killed at point {at}"
-        if outcome.code != -signal.SIGKILL:  # fewer points than `at`: it ran to its end
-            assert outcome.code == 0, (context, outcome.stderr)
-            assert f"kill points: {at - 1}" in outcome.stderr, outcome.stderr
+        outcome = run_and_kill(["--store", str(store)] + args, None,
+                               prefix=[sys.executable, "-c", KILL_POINTS],
+                               env={**os.environ, "BMSDB_KILL_AT": str(at)})
+        return store, outcome
+
+    # a run that is never killed counts the points and must end as expected
+    store, outcome = run(0)
+    assert outcome.code == 0, outcome.stderr
+    count = int(outcome.stderr.rsplit("kill points: ", 1)[1].split()[0])
+    assert set(assert_whole(store, references, f"{args[0]} not killed")) == expected[-1]
+    shutil.rmtree(store)
+    # the killed runs two at a time (the machine has two cores); their repairs
+    # and checks here, one at a time
+    with ThreadPoolExecutor(2) as pool:
+        for at, (store, outcome) in enumerate(pool.map(run, range(1, count + 1)), start=1):
+            context = f"{' '.join(args[:2])} killed at point {at} of {count}"
+            assert outcome.code == -signal.SIGKILL, (context, outcome.code, outcome.stderr)
+            for problem in repair(store, context)["problems"]:
+                repaired[problem["kind"]] = repaired.get(problem["kind"], 0) + 1
             names = set(assert_whole(store, references, context))
-            assert names == expected[-1], (context, names)
+            assert names in expected, (context, names, expected)
             shutil.rmtree(store)
-            return at - 1
-        repair(store, context)
-        names = set(assert_whole(store, references, context))
-        assert names in expected, (context, names, expected)
-        shutil.rmtree(store)
+    return count
 
 
-def test_commands_killed_at_every_rename_unlink_and_commit(tmp_path):
-    variants = make_variants(tmp_path / "in", per_source=2)
+def every_kill_point(workdir: Path) -> dict:
+    """ingest, rm and index rebuild, each killed at every one of its kill points
+    on a two-clip archive: {"points": {command: kill points}, "repaired":
+    {problem kind: times}}."""
+    variants = make_variants(workdir / "in", per_source=2)
     references = _References(variants)
-    base = tmp_path / "base"
+    base = workdir / "base"
     with Archive.init(base) as archive:
         assert archive.ingest(variants[:2]).ok
     first, second = {v.stem for v in variants[:2]}, variants[2]
-    counted = {
-        "ingest": kill_points(base, tmp_path, ["ingest", str(second), "--json"], references,
-                              [first, first | {second.stem}]),
-        "rm": kill_points(base, tmp_path, ["rm", variants[0].stem], references,
-                          [first, first - {variants[0].stem}]),
+    repaired: dict[str, int] = {}
+    points = {
+        "ingest": kill_points(base, workdir, ["ingest", str(second), "--json"], references,
+                              [first, first | {second.stem}], repaired),
+        "rm": kill_points(base, workdir, ["rm", variants[0].stem], references,
+                          [first, first - {variants[0].stem}], repaired),
         # another faiss factory, so the rebuilt files differ from the old ones
-        "index rebuild": kill_points(base, tmp_path, ["index", "rebuild", "--factory",
-                                                      "IVF2,Flat", "--json"],
-                                     references, [first]),
+        "index rebuild": kill_points(base, workdir, ["index", "rebuild", "--factory",
+                                                     "IVF2,Flat", "--json"],
+                                     references, [first], repaired),
     }
-    print(f"kill points: {counted}")
-    assert all(n >= 4 for n in counted.values()), counted
+    return {"points": points, "repaired": repaired}
+
+
+def test_commands_killed_at_every_rename_unlink_and_commit(tmp_path):
+    found = every_kill_point(tmp_path)
+    print(f"kill points: {found}")
+    assert all(n >= 4 for n in found["points"].values()), found
+    # between them, the kill points leave every kind of debris repair knows
+    assert set(found["repaired"]) == {"temp-file", "orphan-file", "missing-file",
+                                      "missing-motifs", "stale-index"}, found

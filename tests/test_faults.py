@@ -147,44 +147,56 @@ def test_a_damaged_clip_file_is_named_by_check_and_refused_by_every_command(stor
     assert "re-ingest" in json.loads(out)["problems"][0]["detail"]
 
 
-def test_bit_flips_and_truncations_anywhere_are_detected_or_harmless(store):
-    """Damage at random places of a clip file (seeded): check either names the
+def damage_trials(store: Path, trials: int = 240, seed: int = 11, clip: str = "09_06") -> dict:
+    """Damage one clip file at random places (seeded), one damage at a time: a
+    bit flip, or every sixth a truncation. Each time, check either names the
     clip, or the damage fell where nothing is read and the clip reads back
-    bit-identical; load_clip either refuses or returns the exact clip."""
-    rng = random.Random(11)
+    bit-identical; load_clip refuses or returns the exact clip."""
+    rng = random.Random(seed)
+    counts = {"trials": trials, "detected": 0, "harmless": 0, "truncations": 0,
+              "truncations detected": 0, "kinds": {}}
     with Archive.open(store) as archive:
-        path = archive.clip_path("09_06")
+        path = archive.clip_path(clip)
         pristine = path.read_bytes()
-        reference = archive.load_clip("09_06")
-        counts = {"detected": 0, "harmless": 0, "truncations detected": 0}
-        for trial in range(240):
-            data = bytearray(pristine)
-            truncated = trial % 6 == 0
-            if truncated:
-                data = data[: rng.randrange(len(data))]
-            else:
-                at = rng.randrange(len(data))
-                data[at] ^= 1 << rng.randrange(8)
-            path.write_bytes(bytes(data))
-            report = archive.check()
-            named = [p for p in report.problems if p.clip == "09_06"]
-            assert all(p.clip == "09_06" for p in report.problems), report.problems
-            try:
-                loaded = archive.load_clip("09_06")
-            except BmsdbError as exc:
-                assert exc.file and exc.file.endswith("09_06.h5"), exc
-                loaded = None
-            assert loaded is None or same_clip(loaded, reference), f"trial {trial}: wrong data read"
-            if named:
-                counts["detected"] += 1
-                counts["truncations detected"] += truncated
-            else:
-                assert loaded is not None, f"trial {trial}: check missed damage load_clip saw"
-                counts["harmless"] += 1
-        path.write_bytes(pristine)
+        reference = archive.load_clip(clip)
+        try:
+            for trial in range(trials):
+                data = bytearray(pristine)
+                truncated = trial % 6 == 0
+                if truncated:
+                    data = data[: rng.randrange(len(data))]
+                else:
+                    at = rng.randrange(len(data))
+                    data[at] ^= 1 << rng.randrange(8)
+                path.write_bytes(bytes(data))
+                report = archive.check()
+                named = [p for p in report.problems if p.clip == clip]
+                assert all(p.clip == clip for p in report.problems), report.problems
+                try:
+                    loaded = archive.load_clip(clip)
+                except BmsdbError as exc:
+                    assert exc.file and exc.file.endswith(f"{clip}.h5"), exc
+                    loaded = None
+                assert loaded is None or same_clip(loaded, reference), f"trial {trial}: wrong data"
+                counts["truncations"] += truncated
+                if named:
+                    counts["detected"] += 1
+                    counts["truncations detected"] += truncated
+                    for p in named:
+                        counts["kinds"][p.kind] = counts["kinds"].get(p.kind, 0) + 1
+                else:
+                    assert loaded is not None, f"trial {trial}: check missed what load_clip saw"
+                    counts["harmless"] += 1
+        finally:
+            path.write_bytes(pristine)
+    return counts
+
+
+def test_bit_flips_and_truncations_anywhere_are_detected_or_harmless(store):
+    counts = damage_trials(store)
     print(f"damaged clip files: {counts}")
-    assert counts["truncations detected"] == 40   # every truncation is found
-    assert counts["detected"] > 150               # most bytes of a clip file matter
+    assert counts["truncations detected"] == counts["truncations"] == 40   # every one found
+    assert counts["detected"] > 150   # most bytes of a clip file matter
 
 
 # ---- a full disk ----------------------------------------------------------------------
@@ -227,10 +239,15 @@ def _stage(err: str) -> str:
     return "index" if "the index was not updated" in err else "none"
 
 
-def test_a_full_disk_at_each_stage_of_an_ingest_leaves_the_archive_as_it_was(base, tmp_path):
-    clip = _short_clip(tmp_path / "in")
+def full_disk_sweep(base: Path, work: Path) -> dict[int, str]:
+    """Ingest a small clip into copies of ``base`` under file-size limits from
+    nothing to enough, in 4 KB steps across the sizes of what an ingest writes.
+    A failed ingest must leave the archive as it was (before and after check
+    --repair); one that succeeded must have the clip, bit-identical, with at
+    most the index (a cache) to rebuild. Returns {limit: stage it failed at}."""
+    clip = _short_clip(work / "in")
     reference = bmsdb.read_clip(clip)
-    scratch = tmp_path / "scratch"
+    scratch = work / "scratch"
     shutil.copytree(base, scratch)
     with Archive.open(scratch) as archive:  # sizes of what the ingest writes
         assert archive.ingest([clip]).ok
@@ -238,11 +255,10 @@ def test_a_full_disk_at_each_stage_of_an_ingest_leaves_the_archive_as_it_was(bas
     index_bytes = (scratch / "index" / "pose.faiss").stat().st_size
     assert clip_bytes + 8192 < index_bytes, (clip_bytes, index_bytes)
     limits = [0, clip_bytes // 2] + list(range(clip_bytes - 4096, index_bytes + 8192, 4096))
-
-    seen = {}
+    stages = {}
     for k, limit in enumerate(limits):
         workers = "2" if k == 1 else "1"   # once through a worker process too
-        store = tmp_path / f"archive-{limit}"
+        store = work / f"archive-{limit}"
         shutil.copytree(base, store)
         before = archive_digest(store)
         run = subprocess.run(BMSDB + ["--store", store, "ingest", clip, "--workers", workers],
@@ -250,8 +266,7 @@ def test_a_full_disk_at_each_stage_of_an_ingest_leaves_the_archive_as_it_was(bas
         context = f"limit {limit} B: exit {run.returncode}: {run.stderr}"
         assert run.returncode in (0, 1, 4), context   # never a crash (-11 was one)
         assert "Traceback" not in run.stderr, context
-        stage = _stage(run.stderr)
-        seen.setdefault(stage, limit)
+        stages[limit] = _stage(run.stderr)
         if run.returncode != 0:
             assert_clear_error(run.returncode, run.stderr)
             # nothing of the failed ingest is left: not even in tmp/, no row
@@ -260,15 +275,23 @@ def test_a_full_disk_at_each_stage_of_an_ingest_leaves_the_archive_as_it_was(bas
             assert cli("--store", store, "check", "--repair")[0] == 0
             assert archive_digest(store) == before, context
         else:   # the clip is in; at most the index (a cache) missed it
-            assert stage in ("index", "none"), context
+            assert stages[limit] in ("index", "none"), context
             code, out, _ = cli("--store", store, "check", "--repair", "--json")
             assert code == 0 and {p["kind"] for p in json.loads(out)["problems"]} <= {"stale-index"}
             assert json.loads(cli("--store", store, "check", "--json")[1])["problems"] == []
             with Archive.open(store) as archive:
                 assert same_clip(archive.load_clip("09_77"), reference)
         shutil.rmtree(store)
-    print(f"full disk: first limit of each stage {seen}")
-    assert set(seen) == {"catalogue open", "clip file", "catalogue commit", "index", "none"}, seen
+    return stages
+
+
+def test_a_full_disk_at_each_stage_of_an_ingest_leaves_the_archive_as_it_was(base, tmp_path):
+    stages = full_disk_sweep(base, tmp_path)
+    first = {}
+    for limit, stage in stages.items():
+        first.setdefault(stage, limit)
+    print(f"full disk: first limit of each stage {first}")
+    assert set(first) == {"catalogue open", "clip file", "catalogue commit", "index", "none"}, first
 
 
 # ---- a read-only archive ------------------------------------------------------------
