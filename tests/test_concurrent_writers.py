@@ -7,12 +7,9 @@ archive exactly once, bit-identical, and check finds nothing wrong."""
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import time
 from pathlib import Path
-
-import pytest
 
 from bmsdb.archive import Archive
 from conftest import ROOT

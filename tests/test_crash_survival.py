@@ -19,7 +19,6 @@ of kills (``bench/reliability.py`` runs more).
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import random
@@ -219,7 +218,7 @@ def crash_loop(workdir: Path, kills: int = KILLS, seed: int = SEED, max_clips: i
     repairing and checking the archive after each command."""
     rng = random.Random(seed)
     store = workdir / "archive"
-    pool = make_variants(workdir / "in", per_source=max(20, kills))
+    pool = make_variants(workdir / "in", per_source=max(20, kills + 10))
     references = _References(pool)
     fresh = list(pool)
     rng.shuffle(fresh)
@@ -228,16 +227,17 @@ def crash_loop(workdir: Path, kills: int = KILLS, seed: int = SEED, max_clips: i
     present: set[str] = set()     # in the archive, as last seen or reported
     stats = CrashStats()
     durations: dict[str, float] = {}
-    base = run_and_kill(["--store", str(store), "index", "status", "--json"], None)
-    startup = base.seconds           # import and open: kills before this hit nothing
+    # import and open: kills before this hit nothing (the quicker of two runs)
+    startup = min(run_and_kill(["--store", str(store), "index", "status", "--json"], None).seconds
+                  for _ in range(2))
     step = 0
     while stats.total_kills < kills:
         step += 1
         assert step < 6 * kills, f"seed {seed}: too few kills landed ({stats})"
         kind = rng.choices(["ingest", "rm", "index rebuild"],
                            weights=[5, 3 if present else 0, 2])[0]
-        if kind == "ingest" and len(present) >= max_clips:
-            kind = "rm"
+        if kind == "ingest" and (len(present) >= max_clips or len(fresh) < 3):
+            kind = "rm" if present else "index rebuild"
         maybe_absent: set[str] = set()
         if kind == "ingest":
             batch = [fresh.pop() for _ in range(rng.randint(1, 3))]
@@ -255,8 +255,9 @@ def crash_loop(workdir: Path, kills: int = KILLS, seed: int = SEED, max_clips: i
             key = "rebuild"
         measured = durations.get(key)
         # The first run of each kind is measured; later ones die at a moment drawn
-        # from that run time (after the imports, which no kill can hurt).
-        delay = None if measured is None else rng.uniform(0.85 * startup, 1.05 * measured)
+        # from that run time, mostly after the imports (which no kill can hurt).
+        delay = None if measured is None else rng.uniform(min(0.85 * startup, 0.7 * measured),
+                                                          1.05 * measured)
         outcome = run_and_kill(["--store", str(store)] + args, delay)
         context = f"seed {seed} step {step}: {kind} {args[1:]} killed={outcome.killed} " \
                   f"after {outcome.seconds:.2f}s"

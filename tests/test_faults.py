@@ -19,7 +19,6 @@ import sys
 from pathlib import Path
 
 import h5py
-import numpy as np
 import pytest
 
 import bmsdb
@@ -72,12 +71,12 @@ def assert_clear_error(code: int, err: str, *mentions: str) -> str:
 
 
 def archive_digest(store: Path) -> dict[str, str]:
-    """sha256 of every file in the archive, bytes for bytes, except the SQLite
-    files, which are compared by their rows (a reader may checkpoint the WAL,
-    which moves the same rows from one file to the other)."""
+    """sha256 of every file in the archive, bytes for bytes (the catalogue too),
+    but SQLite's -wal and -shm, which any connection may create and a last one
+    removes; and the catalogue's rows, which those could otherwise hide."""
     out = {}
     for path in sorted(store.rglob("*")):
-        if path.is_file() and not path.name.startswith("catalogue.sqlite"):
+        if path.is_file() and not path.name.endswith(("-wal", "-shm")):
             out[path.relative_to(store).as_posix()] = hashlib.sha256(path.read_bytes()).hexdigest()
     db = store / "catalogue.sqlite"
     with contextlib.closing(sqlite3.connect(f"file:{db}?mode=ro", uri=True)) as conn:
