@@ -90,7 +90,7 @@ def kills(work: Path, count: int, seed: int) -> dict:
     points = every["points"]
     return {"random_kills": stats.total_kills, "by_command": stats.kills,
             "finished_runs": stats.finished, "repaired": stats.repairs,
-            "clips_reported_ingested": stats.reported,
+            "clips_reported_ingested": stats.reported, "kills_after_changes": stats.mid_work,
             "clips_of_killed_ingests_absent": stats.lost_unreported,
             "kill_points": points, "kill_points_total": sum(points.values()),
             "kill_points_repaired": every["repaired"],
@@ -208,7 +208,8 @@ def main() -> int:
             print(f"kills: {k['random_kills']} random SIGKILLs survived {k['by_command']} "
                   f"(seed {k['seed']}; {k['finished_runs']} ran to their end), each followed by "
                   f"check --repair and a whole archive")
-            print(f"  repaired: {k['repaired']}; clips reported ingested {k['clips_reported_ingested']}, "
+            print(f"  {k['kills_after_changes']} kills after the command had changed something; "
+                  f"repaired: {k['repaired']}; clips reported ingested {k['clips_reported_ingested']}, "
                   f"all read back bit-identical; clips of killed ingests absent "
                   f"{k['clips_of_killed_ingests_absent']}")
             print(f"  every kill point: {k['kill_points']} ({k['kill_points_total']} kills), "

@@ -205,6 +205,7 @@ class CrashStats:
     finished: dict = field(default_factory=lambda: {"ingest": 0, "rm": 0, "index rebuild": 0})
     repairs: dict = field(default_factory=dict)   # problem kind -> times repaired
     reported: int = 0        # clips reported ingested by a finished command
+    mid_work: int = 0        # kills after the command had changed something
     lost_unreported: int = 0  # clips of killed ingests absent after the repair
 
     @property
@@ -230,12 +231,18 @@ def crash_loop(workdir: Path, kills: int = KILLS, seed: int = SEED, max_clips: i
     # import and open: kills before this hit nothing (the quicker of two runs)
     startup = min(run_and_kill(["--store", str(store), "index", "status", "--json"], None).seconds
                   for _ in range(2))
+    each = max(1, kills // 10)   # and at least this many kills of each command
     step = 0
-    while stats.total_kills < kills:
+    while stats.total_kills < kills or min(stats.kills.values()) < each:
         step += 1
         assert step < 6 * kills, f"seed {seed}: too few kills landed ({stats})"
-        kind = rng.choices(["ingest", "rm", "index rebuild"],
-                           weights=[5, 3 if present else 0, 2])[0]
+        lacking = [k for k, n in stats.kills.items() if n < each]
+        weights = [5, 3 if present else 0, 2]
+        if stats.total_kills >= kills:   # only the commands still short of kills
+            weights = [w if k in lacking else 0 for k, w in zip(stats.kills, weights)]
+            if not any(weights):         # rm lacks kills, and there is nothing to remove
+                weights[0] = 1
+        kind = rng.choices(["ingest", "rm", "index rebuild"], weights=weights)[0]
         if kind == "ingest" and (len(present) >= max_clips or len(fresh) < 3):
             kind = "rm" if present else "index rebuild"
         maybe_absent: set[str] = set()
@@ -293,6 +300,8 @@ def crash_loop(workdir: Path, kills: int = KILLS, seed: int = SEED, max_clips: i
         assert names <= present | maybe_absent, (context, "unexpected", names - present)
         if kind == "ingest":
             stats.lost_unreported += len(maybe_absent - names)
+        if outcome.killed and (report["problems"] or names != present):
+            stats.mid_work += 1
         present = names
         if log:
             log(f"{context}: {len(names)} clips; repaired "
@@ -305,11 +314,12 @@ def test_commands_killed_at_random_moments_leave_a_repairable_whole_archive(tmp_
     print(f"crash survival (seed {SEED}): {stats}")
     assert stats.total_kills >= KILLS
     # each kind of command was killed, and each also ran to its end
-    assert all(stats.kills[k] >= KILLS // 10 for k in stats.kills), stats
+    assert all(stats.kills[k] >= max(1, KILLS // 10) for k in stats.kills), stats
     assert all(stats.finished[k] >= 1 for k in stats.finished), stats
-    # some kills landed where they leave work for the repair (which kinds depends
-    # on timing; the kill-point test below reaches each kind for certain)
-    assert stats.repairs, stats
+    # kills landed after the commands had changed something (where exactly, and
+    # which repairs that needs, depends on timing; the kill-point test below
+    # reaches each kind of repair for certain)
+    assert stats.mid_work >= max(1, KILLS // 10), stats
 
 
 # ---- every kill point, deterministically ------------------------------------------
