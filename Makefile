@@ -31,6 +31,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_query.py
 	$(BIN)/python bench/bench_splice.py
 	$(BIN)/python bench/bench_web.py
+	$(BIN)/python bench/reliability.py
 
 clean:
 	rm -rf $(VENV) $(DEMO) build *.egg-info
