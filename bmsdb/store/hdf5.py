@@ -151,14 +151,6 @@ def _dataset(group: h5py.Group, name: str, data: np.ndarray) -> h5py.Dataset:
                                 **_COMPRESSION)
 
 
-def fsync_file(path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def fsync_dir(path) -> None:
     fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
     try:
