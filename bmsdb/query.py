@@ -8,12 +8,13 @@ slanted for tempo, or an anti-diagonal. Hits at most ``max_deg`` (equivalent
 angle of the mean distance) are kept; of overlapping hits the best; the query's
 own place is never a hit.
 
-Candidates come from the pose index. In exact mode every sample is searched for
-every frame within chordal distance 2τ (τ the paper threshold): a path whose
-mean is ≤ τ has a sample within τ (paper), hence within 2τ (chordal, since
-D_paper ≤ D_chordal ≤ 2·D_paper), so no qualifying path is missed and exact
-mode returns what a scan of every path in every clip returns. Approximate mode
-asks the top-k neighbours of a few anchor samples instead.
+Candidates come from the pose index's embeddings. Exact mode bounds every path
+in every clip with one matrix product: D_paper ≥ D_chordal / 2 per sample, and
+D_chordal = 1 − e·e', so the mean of (1 − e·e')/2 along a path never exceeds
+its mean paper distance; paths are verified in order of that bound until no
+unverified one can enter the top K, so exact mode returns what a scan of every
+path in every clip returns. Approximate mode estimates the bound with a few
+anchor samples, over the clips an IVF index names as their neighbours.
 """
 from __future__ import annotations
 

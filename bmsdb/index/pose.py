@@ -196,13 +196,6 @@ class PoseIndex:
         k = max(1, min(k, max(1, self.ntotal)))
         return self.index.search(np.ascontiguousarray(vectors, dtype=np.float32), k)
 
-    def range_search(self, vectors: np.ndarray, min_inner: float, exact: bool = True):
-        """Every frame with inner product ≥ min_inner, per query: list of id arrays."""
-        self._set_probe(exact)
-        lims, _, ids = self.index.range_search(np.ascontiguousarray(vectors, dtype=np.float32),
-                                               float(min_inner))
-        return [ids[lims[i]:lims[i + 1]] for i in range(len(lims) - 1)]
-
     # ---- files -----------------------------------------------------------------
     def save(self) -> None:
         """Write the three files under temporary names, then rename each."""
