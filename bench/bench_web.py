@@ -32,7 +32,6 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, os.fspath(ROOT))
 
 from bmsdb.archive import Archive  # noqa: E402
-from bmsdb.retrieval import rebuild_index  # noqa: E402
 from bmsdb.web import open_app  # noqa: E402
 from bmsdb.web.testing import background_server, chromium_missing, headless_chromium  # noqa: E402
 
@@ -46,7 +45,7 @@ def build_archive(folder: Path, clip: str) -> Path:
         report = archive.ingest([SHARED / f"{clip}.amc", FIXTURES], meta=SHARED / "cmu-mocap-index.tsv")
         if not report.ok:
             raise SystemExit(f"ingest failed: {report.to_dict()['failed']}")
-        rebuild_index(archive)
+        archive.rebuild_index()
     return store
 
 

@@ -4,13 +4,14 @@ from .errors import (AmcError, AsfError, BmsdbError, FormatVersionError, Integri
                      MetadataError, NotFoundError, ParameterError, ParseError,
                      SkeletonError, StoreError)
 from .io import read_amc, read_asf, read_metadata_sheet, write_amc
-from .skeleton import JOINT_SET_NAMES, JOINT_SETS, Skeleton
+from .motion import Motion
+from .skeleton import JOINT_SET_NAMES, ROLE_JOINT_SETS, Skeleton
 
-__version__ = "0.1.0"
+from .versions import __version__
 
 __all__ = [
     "Clip", "read_clip", "find_asf", "read_asf", "read_amc", "write_amc",
-    "read_metadata_sheet", "Skeleton", "JOINT_SETS", "JOINT_SET_NAMES",
+    "read_metadata_sheet", "Skeleton", "Motion", "ROLE_JOINT_SETS", "JOINT_SET_NAMES",
     "BmsdbError", "ParseError", "AsfError", "AmcError", "MetadataError", "SkeletonError",
     "ParameterError", "NotFoundError", "StoreError", "FormatVersionError", "IntegrityError",
 ]

@@ -8,7 +8,8 @@
     archive.put_derived(clip, "spectrum-summary", {"joints": "paper"}, {"band": band})
 
 Ingest runs in two roles. Workers (processes, or any
-``concurrent.futures.Executor`` such as a Dask client's) read an AMC file,
+``concurrent.futures.Executor`` such as a Dask client's) read a motion file (any
+format of :mod:`bmsdb.io.formats`),
 compute the quaternions and write a complete HDF5 file under a temporary name.
 The driver alone touches the catalogue: for each finished file, in input order,
 it renames the file into ``clips/`` and then commits its row. A crash between the
@@ -32,26 +33,24 @@ from typing import Callable, Iterable
 from sqlalchemy import delete, select
 from sqlalchemy.exc import SQLAlchemyError
 
-from . import __version__
-from .clip import Clip, find_asf, frame_rate_for
-from .errors import (AmcError, AsfError, BmsdbError, NotFoundError, ParameterError,
-                     StoreError)
-from .io._text import decode_text, read_bytes
-from .io.amc import parse_amc
-from .io.asf import parse_asf
+from .versions import __version__
+from .clip import Clip, frame_rate_for, read_clip_with_sheet
+from .errors import BmsdbError, NotFoundError, ParameterError, ParseError, StoreError
+from .io._text import read_bytes
+from .io.formats import motion_suffixes, read_source
 from .io.metadata import ID_COLUMNS, read_metadata_sheet
 from .store import migrate
 from .store.catalogue import Catalogue, database_error, describe_url, enable_wal
-from .store.check import CheckReport, check_archive
+from .store.check import CheckReport, Problem, check_archive
 from .store.folder import ArchiveFolder
-from .store.hdf5 import (QUATERNION_STORAGE, ClipFile, publish, put_derived, sha256_text,
-                         write_clip_file)
+from .store.hdf5 import QUATERNION_STORAGE, ClipFile, publish, put_derived, sha256_text, write_clip_file
 from .store.models import Clip as ClipRow
-from .retrieval import check_derived, clip_analysis, store_motifs, update_index
+from .store.motif_rows import analysed_clip_ids, store_motifs
 
 #: progress(done, total, item): called by long operations after each step.
 Progress = Callable[[int, int, str], None]
 CREATED_BY = f"bmsdb {__version__}"
+INDEX_DIR = "index"
 #: Sheet columns that are not kept as metadata: the id, and the frame rate (a column).
 _NOT_METADATA = {"framerate"}
 
@@ -59,16 +58,18 @@ _NOT_METADATA = {"framerate"}
 # ---- ingest: what one file needs, what it gave -----------------------------
 @dataclass(frozen=True)
 class IngestJob:
-    """One AMC file to convert (sent to a worker process, so plain data only)."""
+    """One motion file to convert (sent to a worker process, so plain data only).
+    ``fps`` None: the file's own rate (BVH), else 120; ``options`` go to the
+    format's reader (``asf`` for AMC; ``unit``, ``up``, ``rig`` for BVH)."""
 
-    amc_path: str
+    path: str
     source: str  # the absolute path, recorded as provenance
     name: str
-    asf_path: str
-    fps: float
+    fps: float | None
     metadata: dict
     temp_path: str
     quaternions: str
+    options: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -104,36 +105,19 @@ def failure(file, exc: BaseException, clip: str | None = None) -> dict:
 
 
 # ---- the worker side ---------------------------------------------------------------
-_SKELETONS: dict = {}
-
-
-def _skeleton(asf_path: str):
-    """(Skeleton, ASF text, its sha256), parsed once per process and file version."""
-    st = os.stat(asf_path)
-    key = (os.path.abspath(asf_path), st.st_size, st.st_mtime_ns)
-    if key not in _SKELETONS:
-        text = decode_text(read_bytes(asf_path, "ASF", AsfError), asf_path, "ASF", AsfError)
-        name = Path(asf_path).stem
-        if len(_SKELETONS) > 64:
-            _SKELETONS.clear()
-        _SKELETONS[key] = (parse_asf(text, path=asf_path, name=name), text, sha256_text(text))
-    return _SKELETONS[key]
-
-
 def prepare_clip_file(job: IngestJob) -> dict:
-    """Worker: read one AMC file, write its complete HDF5 file at ``job.temp_path``.
-    Returns plain data (errors too: exceptions do not cross processes well)."""
+    """Worker: read one motion file, write its complete HDF5 file at
+    ``job.temp_path``. Returns plain data (errors too: exceptions do not cross
+    processes well)."""
+    from .poses import clip_analysis
     try:
-        try:
-            skeleton, asf_text, asf_sha = _skeleton(job.asf_path)
-        except FileNotFoundError:
-            raise NotFoundError("no such ASF file", file=job.asf_path) from None
-        data = read_bytes(job.amc_path, "AMC", AmcError)
-        motion = parse_amc(data, skeleton, path=job.amc_path)
-        clip = Clip(job.name, skeleton, motion, job.fps, source=job.source,
+        read = read_source(job.path, **job.options)
+        fps = job.fps if job.fps is not None else (read.fps or frame_rate_for(job.name, None, None))
+        clip = Clip(job.name, read.skeleton, read.motion, fps, source=job.source,
                     metadata=job.metadata)
-        content = hashlib.sha256(data).hexdigest()
-        payload = write_clip_file(job.temp_path, clip, asf_text=asf_text,
+        content = hashlib.sha256(read.content).hexdigest()
+        payload = write_clip_file(job.temp_path, clip, skeleton_text=read.skeleton_text,
+                                  skeleton_format=read.skeleton_format, options=read.options,
                                   content_sha256=content, quaternions=job.quaternions,
                                   created_by=CREATED_BY)
         analysis = clip_analysis(clip)   # motifs and index states, in the worker too
@@ -141,10 +125,14 @@ def prepare_clip_file(job: IngestJob) -> dict:
         _unlink(job.temp_path)
         if isinstance(exc, (KeyboardInterrupt, SystemExit)):
             raise
-        return {"ok": False, "failure": failure(job.amc_path, exc, job.name)}
+        return {"ok": False, "failure": failure(job.path, exc, job.name)}
+    sk = read.skeleton
     return {"ok": True, "content_sha256": content, "payload_sha256": payload,
-            "fps": clip.fps, "frames": clip.frames, "skeleton_name": skeleton.name,
-            "asf_text": asf_text, "asf_sha256": asf_sha, "bone_names": list(skeleton.names),
+            "fps": clip.fps, "frames": clip.frames, "skeleton_name": sk.name,
+            "skeleton_text": read.skeleton_text,
+            "skeleton_sha256": sha256_text(read.skeleton_text), "bone_names": list(sk.names),
+            "skeleton_format": read.skeleton_format, "rig": sk.rig,
+            "format": "amc" if read.skeleton_format == "asf" else read.skeleton_format,
             **analysis}
 
 
@@ -168,7 +156,7 @@ def _executor(workers: int, executor: Executor | None):
         # forkserver: workers start clean (no inherited HDF5 state, locks or
         # database connections) and open their files after starting.
         context = multiprocessing.get_context("forkserver")
-        context.set_forkserver_preload(["bmsdb.archive", "bmsdb.io._amc_scan"])
+        context.set_forkserver_preload(["bmsdb.archive", "bmsdb.poses", "bmsdb.io._amc_scan"])
         with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
             yield pool
     else:
@@ -203,7 +191,7 @@ def _in_order(executor: Executor, jobs: list[IngestJob], window: int):
                 result = future.result()
             except Exception as exc:  # a worker died, or could not run the job
                 _unlink(job.temp_path)
-                result = {"ok": False, "failure": failure(job.amc_path, exc, job.name)}
+                result = {"ok": False, "failure": failure(job.path, exc, job.name)}
             yield job, result
     finally:
         for job, future in pending:  # interrupted: what is not yet done, is debris
@@ -220,14 +208,16 @@ def _submit(executor: Executor, job: IngestJob) -> Future:
 
 
 # ---- finding the input ---------------------------------------------------------
-def find_amc_files(paths: Iterable) -> list[Path]:
-    """AMC files named, or found under folders (recursively, ``*.amc`` in any case)."""
+def find_motion_files(paths: Iterable) -> list[Path]:
+    """Motion files named, or found under folders (recursively, every suffix the
+    formats table knows — ``*.amc``, ``*.bvh`` — in any case)."""
+    suffixes = motion_suffixes()
     found: dict[Path, None] = {}
     given = [Path(p) for p in ([paths] if isinstance(paths, (str, os.PathLike)) else paths)]
     for path in given:
         if path.is_dir():
             for p in sorted(path.rglob("*")):
-                if p.suffix.lower() == ".amc" and p.is_file():
+                if p.suffix.lower() in suffixes and p.is_file():
                     found.setdefault(p, None)
         elif path.is_file():
             found.setdefault(path, None)
@@ -235,8 +225,12 @@ def find_amc_files(paths: Iterable) -> list[Path]:
             raise NotFoundError("no such file or folder", file=path)
     if not found:
         where = ", ".join(os.fspath(p) for p in given) or "(nothing given)"
-        raise NotFoundError(f"no AMC files (*.amc) to ingest in {where}")
+        kinds = ", ".join(f"*{s}" for s in suffixes)
+        raise NotFoundError(f"no motion files ({kinds}) to ingest in {where}")
     return list(found)
+
+
+find_amc_files = find_motion_files
 
 
 def _sheet_metadata(name: str, row: dict) -> dict:
@@ -295,9 +289,13 @@ class Archive:
 
     @classmethod
     def open(cls, store) -> "Archive":
+        """Open an archive. A catalogue at an older revision this bmsdb knows is
+        migrated first when the archive can be written (under its write lock);
+        a read-only one is refused with what to run."""
         folder = ArchiveFolder.load(store)
         archive = cls(folder, Catalogue(folder.catalogue_url))
         try:
+            archive._upgrade_if_older()
             migrate.require_current(archive.catalogue.engine)
             archive._check_identity()
         except SQLAlchemyError as exc:
@@ -307,6 +305,14 @@ class Archive:
             archive.close()
             raise
         return archive
+
+    def _upgrade_if_older(self) -> None:
+        current = migrate.current_revision(self.catalogue.engine)
+        if current is None or current == migrate.head_revision() \
+                or current not in migrate.known_revisions() or not self.folder.writable():
+            return
+        with self.folder.write_lock("migrate"):
+            self._migrate()
 
     def _migrate(self) -> None:
         try:
@@ -345,22 +351,27 @@ class Archive:
     # ---- ingest ------------------------------------------------------------------
     def ingest(self, paths, *, asf=None, fps: float | None = None, meta=None,
                workers: int = 1, executor: Executor | None = None, strict: bool = False,
-               progress: Progress | None = None) -> IngestReport:
-        """Ingest AMC files and folders. ``asf``: one skeleton for all (default:
-        found by CMU naming); ``fps``: one frame rate for all (default: the
-        sheet's ``framerate``, else 120); ``meta``: a metadata sheet (path or
-        parsed) whose other columns become metadata. ``workers`` > 1 uses that
+               progress: Progress | None = None, **read_options) -> IngestReport:
+        """Ingest motion files and folders (AMC beside BVH). ``asf``: one skeleton
+        for all AMC files (default: found by CMU naming); ``fps``: one frame rate
+        for all (default: the sheet's ``framerate``, else the file's own, else
+        120); ``read_options``: for the BVH reader (``unit``, ``up``, ``rig``);
+        ``meta``: a metadata sheet (path or parsed) whose other columns become
+        metadata. ``workers`` > 1 uses that
         many processes; ``executor`` any Executor instead (e.g. Dask's).
         Files already archived (same bytes) are skipped; bad files are reported
         in the result and the rest ingested, unless ``strict``, which makes the
         batch all or nothing."""
         if fps is not None and not (math.isfinite(fps) and fps > 0):
             raise ParameterError(f"frame rate must be a positive number, got {fps!r}")
-        files = find_amc_files(paths)
+        files = find_motion_files(paths)
         sheet = read_metadata_sheet(meta) if isinstance(meta, (str, os.PathLike)) else meta
         report = IngestReport(files=len(files), strict=strict)
         with self.folder.write_lock("ingest"):
-            jobs = self._plan(files, asf, fps, sheet or {}, report)
+            options = {k: v for k, v in read_options.items() if v is not None}
+            if asf is not None:
+                options["asf"] = os.fspath(asf)
+            jobs = self._plan(files, fps, sheet or {}, options, report)
             done = len(report.skipped) + len(report.failed)
             ready: list[tuple[IngestJob, dict]] = []
             with _executor(workers, executor) as pool:
@@ -373,7 +384,7 @@ class Archive:
                         self._commit([(job, result)], report)
                     done += 1
                     if progress:
-                        progress(done, len(files), job.amc_path)
+                        progress(done, len(files), job.path)
             if strict:
                 self._commit_all_or_nothing(ready, report)
             self._update_index(report)
@@ -386,7 +397,7 @@ class Archive:
         if not added:
             return
         try:
-            update_index(self, added)
+            self.update_index(added)
         except (BmsdbError, OSError) as exc:
             report.warnings.append(f"the index was not updated ({exc}); "
                                    "run 'bmsdb index rebuild'")
@@ -399,7 +410,8 @@ class Archive:
         else:
             report.committed = self._commit(ready, report)
 
-    def _plan(self, files, asf, fps, sheet: dict, report: IngestReport) -> list[IngestJob]:
+    def _plan(self, files, fps, sheet: dict, options: dict,
+              report: IngestReport) -> list[IngestJob]:
         """Jobs for the files that are new; the rest go into the report."""
         known = self.catalogue.known_contents()
         with self.catalogue.session() as s:
@@ -410,7 +422,7 @@ class Archive:
         for path in files:
             name = path.stem
             try:
-                content = hashlib.sha256(read_bytes(path, "AMC", AmcError)).hexdigest()
+                content = hashlib.sha256(read_bytes(path, "motion file", ParseError)).hexdigest()
                 if content in known or content in seen_contents:
                     report.skipped.append({
                         "file": os.fspath(path), "clip": known.get(content) or name,
@@ -423,19 +435,18 @@ class Archive:
                 if name in seen_names:
                     raise StoreError(f"clip name {name!r} also comes from "
                                      f"{seen_names[name]} in this batch", file=path)
-                asf_path = os.fspath(asf) if asf is not None else os.fspath(find_asf(path))
                 row = dict(sheet.get(name) or {})
-                rate = frame_rate_for(name, fps, sheet)
+                rate = fps if fps is not None else (float(row["framerate"])
+                                                    if row.get("framerate") else None)
             except BmsdbError as exc:
                 report.failed.append(failure(path, exc, name))
                 continue
             seen_contents[content] = name
             seen_names[name] = os.fspath(path)
-            jobs.append(IngestJob(amc_path=os.fspath(path), source=os.path.abspath(path),
-                                  name=name, asf_path=asf_path,
-                                  fps=rate, metadata=_sheet_metadata(name, row),
+            jobs.append(IngestJob(path=os.fspath(path), source=os.path.abspath(path),
+                                  name=name, fps=rate, metadata=_sheet_metadata(name, row),
                                   temp_path=os.fspath(self.folder.new_temp_path()),
-                                  quaternions=self.folder.quaternions))
+                                  quaternions=self.folder.quaternions, options=options))
         return jobs
 
     def _commit(self, batch: list[tuple[IngestJob, dict]], report: IngestReport) -> bool:
@@ -450,10 +461,11 @@ class Archive:
                     relpath = self.folder.clip_relpath(job.name)
                     if s.scalar(select(ClipRow.id).where(ClipRow.h5_path == relpath)):
                         raise StoreError(f"the file name {relpath} is taken by another clip",
-                                         file=job.amc_path, clip=job.name)
+                                         file=job.path, clip=job.name)
                     skeleton = self.catalogue.skeleton_for(
-                        s, result["skeleton_name"], result["asf_text"], result["asf_sha256"],
-                        result["bone_names"])
+                        s, result["skeleton_name"], result["skeleton_text"],
+                        result["skeleton_sha256"], result["bone_names"],
+                        result["skeleton_format"], result["rig"])
                     target = self.folder.path_of(relpath)
                     publish(job.temp_path, target)
                     published.append(target)
@@ -461,9 +473,9 @@ class Archive:
                         s, name=job.name, content_sha256=result["content_sha256"],
                         payload_sha256=result["payload_sha256"], fps=result["fps"],
                         frames=result["frames"], source=job.source, h5_path=relpath,
-                        metadata=job.metadata, skeleton=skeleton)
-                    store_motifs(s, row.id, result["motifs"])
-                    added.append({"clip": job.name, "id": row.id, "file": job.amc_path,
+                        metadata=job.metadata, skeleton=skeleton, format=result["format"])
+                    store_motifs(s, row.id, result["motifs"])  # the same transaction
+                    added.append({"clip": job.name, "id": row.id, "file": job.path,
                                   "frames": row.frames, "fps": row.fps,
                                   "motifs": len(result["motifs"].findings)})
                     self._to_index[row.id] = (job.name, row.fps, row.frames,
@@ -479,7 +491,7 @@ class Archive:
             elif isinstance(exc, OSError):
                 exc = StoreError(f"cannot publish the clip file: {exc.strerror}")
             for job, _ in batch:
-                report.failed.append(failure(job.amc_path, exc, job.name))
+                report.failed.append(failure(job.path, exc, job.name))
             for item in added:
                 self._to_index.pop(item["id"], None)
             return False
@@ -507,9 +519,9 @@ class Archive:
             if f.recorded_payload_sha256 != row.payload_sha256:
                 raise StoreError("the clip file does not match its catalogue row: "
                                  "run `bmsdb check`", file=path, clip=name)
-            skeleton = self._skeletons.get(f.asf_sha256)
+            skeleton = self._skeletons.get(f.skeleton_sha256)
             if skeleton is None:
-                skeleton = self._skeletons[f.asf_sha256] = f.read_skeleton()
+                skeleton = self._skeletons[f.skeleton_sha256] = f.read_skeleton()
             return f.to_clip(skeleton=skeleton)
 
     def list_clips(self, where: list[tuple[str, str]] | None = None) -> list[dict]:
@@ -526,17 +538,21 @@ class Archive:
                     "h5_bytes": path.stat().st_size if path.is_file() else None})
         if path.is_file():
             with ClipFile(path) as f:
-                out.update({"bones": list(f.bone_names), "angle_unit": f.read_motion().angle_unit,
+                out.update({"bones": list(f.joint_names), "angle_unit": f.read_motion().angle_unit,
+                            "skeleton_format": f.skeleton_format,
                             "quaternions": f.quaternion_storage,
                             "derived": f.derived_entries()})
         return out
 
-    def export(self, name: str, out, mirrored: bool = False) -> Clip:
-        """Write a clip (or its mirror image) as an AMC file."""
+    def export(self, name: str, out, mirrored: bool = False, format: str | None = None) -> Clip:
+        """Write a clip (or its mirror image) as a motion file: in ``format`` (by
+        name), else the one the path's suffix names, else the clip's own."""
         clip = self.load_clip(name)
         if mirrored:
             clip = clip.mirrored()
-        clip.write_amc(out)
+        if format is None and not Path(out).suffix:
+            format = "amc" if clip.source_format == "asf" else clip.source_format
+        clip.write(out, format)
         return clip
 
     # ---- changing ------------------------------------------------------------------
@@ -562,7 +578,7 @@ class Archive:
             _unlink(trash)
             index = "updated"
             try:
-                update_index(self, {}, removed=[row.id])
+                self.update_index({}, removed=[row.id])
             except (BmsdbError, OSError) as exc:
                 index = f"stale ({exc}); run 'bmsdb index rebuild'"
         return {"clip": name, "id": row.id, "h5_path": row.h5_path, "had_file": had_file,
@@ -573,10 +589,102 @@ class Archive:
         ``repair`` fixes what is safe and says what it did."""
         if not repair:
             report = check_archive(self.folder, self.catalogue, repair=False, progress=progress)
-            return check_derived(self, report, repair=False)
+            return self._check_derived(report, repair=False)
         with self.folder.write_lock("check --repair"), self.folder.derived_lock():
             report = check_archive(self.folder, self.catalogue, repair=True, progress=progress)
-            return check_derived(self, report, repair=True)
+            return self._check_derived(report, repair=True)
+
+    def _check_derived(self, report: CheckReport, repair: bool) -> CheckReport:
+        """Add to a check report: clips without stored motifs, index debris, and an
+        index that is missing or out of date; with ``repair``, analyse those
+        clips and rebuild the index."""
+        from .index import maintenance
+        from .motifs import analyse_clip
+        with self.catalogue.session() as session:
+            analysed = analysed_clip_ids(session)
+        rows = self.catalogue.list_clips()
+        for row in rows:
+            if row.id in analysed:
+                continue
+            problem = Problem("missing-motifs", row.h5_path, "the clip has no stored motifs",
+                              clip=row.name)
+            if repair:
+                try:
+                    result = analyse_clip(self.load_clip(row.name))
+                    with self.catalogue.session() as session:
+                        store_motifs(session, row.id, result)
+                        session.commit()
+                    problem.action = "analysed the clip and stored its motifs"
+                except (BmsdbError, OSError) as exc:
+                    problem.detail += f"; could not analyse it: {exc}"
+            report.problems.append(problem)
+        self._check_index_debris(report, repair)
+        state = maintenance.health(self.index_folder, self.catalogue)
+        if rows and state["stale"]:
+            problem = Problem("stale-index", os.fspath(self.index_folder), state["reason"])
+            if repair:
+                self.rebuild_index()
+                problem.action = "rebuilt the index"
+            report.problems.append(problem)
+        return report
+
+    def _check_index_debris(self, report: CheckReport, repair: bool) -> None:
+        """Temp files of an index save that died; deleted under the index lock."""
+        from .index import maintenance
+        folder = self.index_folder
+        if repair:
+            with maintenance.index_lock(folder):
+                for path in maintenance.index_temp_files(folder):
+                    path.unlink(missing_ok=True)
+                    report.problems.append(Problem("temp-file", self._relative(path),
+                                                   "left by an interrupted index save",
+                                                   action="deleted"))
+        elif not maintenance.index_writer_active(folder):
+            for path in maintenance.index_temp_files(folder):
+                report.problems.append(Problem("temp-file", self._relative(path),
+                                               "left by an interrupted index save"))
+
+    def _relative(self, path: Path) -> str:
+        return path.relative_to(self.root).as_posix()
+
+    # ---- the indexes (caches of the catalogue, in <archive>/index/) -----------------
+    @property
+    def index_folder(self) -> Path:
+        return Path(self.root) / INDEX_DIR
+
+    def _pose_states_of(self, row):
+        from .poses import pose_states
+        return pose_states(self.load_clip(row.name))
+
+    def rebuild_index(self, progress: Progress | None = None, factory: str | None = None) -> dict:
+        """Build every index anew from the clip files and the stored descriptors."""
+        from .index import maintenance
+        maintenance.rebuild(self.index_folder, self.catalogue, self._pose_states_of,
+                            progress, factory)
+        return self.index_status()
+
+    def update_index(self, added: dict, removed=()) -> None:
+        """Add clips (id -> (name, fps, frames, pose states)) to the indexes and
+        drop others (a cache: a failure leaves it stale, never wrong)."""
+        from .index import maintenance
+        maintenance.update(self.index_folder, self.catalogue, self._pose_states_of, added,
+                           removed)
+
+    def index_status(self) -> dict:
+        from .index import maintenance
+        return maintenance.status(self.index_folder, self.catalogue)
+
+    def open_pose_index(self):
+        from .index import maintenance
+        return maintenance.open_pose_index(self.index_folder, self.catalogue)
+
+    def descriptor_indexes(self) -> dict:
+        from .index import maintenance
+        return maintenance.descriptor_indexes(self.index_folder)
+
+    def index_temp_files(self) -> list[Path]:
+        from .index import maintenance
+        return maintenance.index_temp_files(self.index_folder)
 
     # ---- derived data (a cache, keyed by the parameters that made it) -----------
     def put_derived(self, clip, kind: str, params: dict, arrays: dict) -> None:
@@ -592,6 +700,24 @@ class Archive:
         name = clip.name if isinstance(clip, Clip) else clip
         with ClipFile(self.clip_path(name)) as f:
             return f.derived(kind, params)
+
+
+def load_clip(ref, *, asf=None, fps: float | None = None, meta=None, store=None,
+              **options) -> Clip:
+    """A clip from a motion file, or else by name from the archive at ``store``:
+    the one place a CLIP argument is resolved. A file wins when it exists (or
+    names a motion format); without ``fps`` or ``meta``, a metadata sheet beside
+    the file gives the frame rate; ``fps`` overrides an archive clip's too."""
+    path = os.fspath(ref)
+    if os.path.exists(path) or Path(path).suffix.lower() in motion_suffixes() or store is None:
+        return read_clip_with_sheet(path, asf=asf, fps=fps, meta=meta, **options)
+    if not Archive.exists(store):
+        raise NotFoundError(f"no motion file {path!r}, and no archive at {store!r} to look it up in")
+    with Archive.open(store) as archive:
+        clip = archive.load_clip(path)
+    if fps is not None:
+        clip.fps = float(fps)
+    return clip
 
 
 def _clip_dict(row: ClipRow) -> dict:
@@ -614,5 +740,5 @@ def _unlink(path) -> None:
         pass
 
 
-__all__ = ["Archive", "IngestReport", "IngestJob", "find_amc_files", "prepare_clip_file",
-           "QUATERNION_STORAGE"]
+__all__ = ["Archive", "IngestReport", "IngestJob", "find_motion_files", "find_amc_files",
+           "prepare_clip_file", "load_clip", "QUATERNION_STORAGE"]

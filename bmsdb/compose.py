@@ -8,7 +8,7 @@ import numpy as np
 
 from .clip import Clip
 from .errors import ParameterError
-from .io.amc import Motion
+from .motion import Motion
 
 
 def _translation_columns(clip: Clip) -> dict[str, int]:
@@ -48,7 +48,7 @@ def concatenate(parts: list[Clip], name: str = "composed", continuous_root: bool
                 values[:, c] += blocks[-1][-1, c] - values[0, c]
         blocks.append(values)
     motion = Motion(values=np.concatenate(blocks), layout=first.motion.layout,
-                    angle_unit=first.motion.angle_unit, asf_path=first.motion.asf_path)
+                    angle_unit=first.motion.angle_unit, extras=dict(first.motion.extras))
     return Clip(name, first.skeleton, motion, first.fps, None, {})
 
 
@@ -58,7 +58,7 @@ def hold(clip: Clip, frame: int, frames: int, name: str | None = None) -> Clip:
         raise ParameterError(f"cannot hold frame {frame} for {frames} frames", clip=clip.name)
     values = np.repeat(clip.motion.values[frame:frame + 1], frames, axis=0)
     motion = Motion(values=values, layout=clip.motion.layout, angle_unit=clip.motion.angle_unit,
-                    asf_path=clip.motion.asf_path)
+                    extras=dict(clip.motion.extras))
     return Clip(name or f"{clip.name}@{frame}x{frames}", clip.skeleton, motion, clip.fps)
 
 
@@ -83,5 +83,5 @@ def retime(clip: Clip, tempo: float, name: str | None = None) -> Clip:
             out[:, col + k] = np.interp(t, np.arange(n), v)
         col += len(dofs)
     motion = Motion(values=out, layout=clip.motion.layout, angle_unit=clip.motion.angle_unit,
-                    asf_path=clip.motion.asf_path)
+                    extras=dict(clip.motion.extras))
     return Clip(name or f"{clip.name}@{tempo:g}x", clip.skeleton, motion, clip.fps)

@@ -1,20 +1,28 @@
-"""Kinematics over AMC channel values: bone rotations, quaternions, forward
-kinematics and the mirror image (pure array code; shapes in each docstring).
+"""Kinematics over channel values of any rig: joint rotations, quaternions,
+forward kinematics, the mirror image and the states Ψ(t) (pure array code;
+shapes in each docstring).
 
-N frames, B bones of the skeleton (``skeleton.names``, root at 0), C channels
-(the AMC layout), J joints of a joint set.
+N frames, J joints of the skeleton (``skeleton.names``, root at 0), C channels
+(the motion's layout), K joints of a joint set.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from .errors import ParameterError, SkeletonError
-from .rotations import (SAGITTAL, canonical_sign, euler_to_quaternion, mirror_quaternion,
-                        quaternion_conjugate, quaternion_multiply, quaternion_to_matrix,
-                        remove_heading)
-from .skeleton import ROTATION_DOFS, Skeleton
+from .rotations import (axis_quaternion, canonical_sign, matrix_to_euler, matrix_to_quaternion,
+                        mirror_quaternion, quaternion_conjugate, quaternion_multiply,
+                        quaternion_to_matrix, remove_heading)
+from .skeleton import ROTATION_CHANNELS, TRANSLATION_CHANNELS, WORLD_SAGITTAL, Skeleton
 
 ROOT_MODES = ("heading-free", "full", "none")
+SAGITTAL = WORLD_SAGITTAL
+
+
+def channel_layout(skeleton: Skeleton) -> tuple[tuple[str, tuple[str, ...]], ...]:
+    """The channels of a skeleton: (joint, channels) for every joint that has
+    any, in skeleton order, root first."""
+    return tuple((name, ch) for name, ch in zip(skeleton.names, skeleton.channels) if ch)
 
 
 def _columns(layout):
@@ -24,108 +32,292 @@ def _columns(layout):
         col += len(dofs)
 
 
+def _angle_scale(angle_unit: str) -> float:
+    return np.pi / 180.0 if angle_unit == "deg" else 1.0
+
+
 def local_quaternions(skeleton: Skeleton, values: np.ndarray, layout,
                       angle_unit: str = "deg") -> np.ndarray:
-    """Parent-relative bone rotations ``L = C·M·Cᵀ`` as unit quaternions, w >= 0.
+    """Parent-relative joint rotations ``L = C·E·Cᵀ`` as unit quaternions, w >= 0.
 
-    values: (N, C) AMC values -> (N, B, 4); bones without rotation dofs get the
-    identity. ``M`` applies the dof rotations in the order the dofs are listed.
-    Composed from half-angle quaternions, so no extraction step can lose 180°;
-    conjugating by C is ``(w, C·v)``, the vector part turned into the rest frame.
+    values: (N, C) channel values -> (N, J, 4); joints without rotation channels
+    get the identity. ``E`` is the product of the joint's axis rotations in its
+    ``rotation_order`` (left to right). Composed from half-angle quaternions, so
+    no extraction step can lose 180°; conjugating by C is ``(w, C·v)``.
     """
     values = np.asarray(values, dtype=np.float64)
     n = values.shape[0]
-    scale = np.pi / 180.0 if angle_unit == "deg" else 1.0
-    # Bones whose dofs are a subsequence of rx, ry, rz (all CMU bones) share one
-    # compiled Rz·Ry·Rx; a missing dof is a zero angle, i.e. the identity.
-    xyz_cols, xyz_bones, other = [], [], []
+    scale = _angle_scale(angle_unit)
+    # Joints whose product is a subsequence of Rz·Ry·Rx (every Acclaim bone) share
+    # one compiled kernel; a missing channel is a zero angle, i.e. the identity.
+    xyz_cols, xyz_joints, other = [], [], []
     for name, dofs, col in _columns(layout):
-        rot = [(k, d) for k, d in enumerate(dofs) if d in ROTATION_DOFS]
+        k = skeleton.index[name]
+        rot = {d[1]: col + i for i, d in enumerate(dofs) if d in ROTATION_CHANNELS}
         if not rot:
             continue
-        axes = [d for _, d in rot]
-        if axes == sorted(axes):
-            cols = [-1, -1, -1]
-            for k, d in rot:
-                cols["xyz".index(d[1])] = col + k
-            xyz_cols.append(cols)
-            xyz_bones.append(skeleton.index[name])
+        order = skeleton.rotation_orders[k]
+        if "".join(sorted(order, reverse=True)) == order:
+            xyz_cols.append([rot.get(a, -1) for a in "xyz"])
+            xyz_joints.append(k)
         else:
-            other.append((skeleton.index[name], [col + k for k, _ in rot],
-                          "".join(d[1] for _, d in rot)))
+            other.append((k, [rot[a] for a in order], order))
     out = np.zeros((n, len(skeleton.names), 4))
     out[..., 0] = 1.0
-    if xyz_bones:
+    if xyz_joints:
         from ._quat_kernel import compose_xyz
         compose_xyz(np.ascontiguousarray(values), np.array(xyz_cols, dtype=np.int64),
-                    np.array(xyz_bones, dtype=np.int64), skeleton.axis_matrices, scale, out)
-    if other:
-        m = np.zeros((n, len(other), 4))
-        for j, (b, cols, order) in enumerate(other):
-            m[:, j] = euler_to_quaternion(values[:, cols] * scale, order)
-        idx = [b for b, _, _ in other]
-        c = skeleton.axis_matrices[idx]
-        out[:, idx, 0] = m[..., 0]
-        for i in range(3):  # conjugating by C is (w, C·v)
-            out[:, idx, 1 + i] = (c[:, i, 0] * m[..., 1] + c[:, i, 1] * m[..., 2]
-                                  + c[:, i, 2] * m[..., 3])
-        negative = out[..., 0] < 0
-        out[negative] *= -1.0
+                    np.array(xyz_joints, dtype=np.int64), skeleton.axes, scale, out)
+    for k, cols, order in other:
+        e = np.zeros((n, 4))
+        e[:, 0] = 1.0
+        for col, axis in zip(cols, order):  # the product left to right
+            e = quaternion_multiply(e, axis_quaternion(axis, values[:, col] * scale))
+        c = skeleton.axes[k]
+        out[:, k, 0] = e[:, 0]
+        out[:, k, 1:] = e[:, 1:] @ c.T  # conjugating by C is (w, C·v)
+        negative = out[:, k, 0] < 0
+        out[negative, k] *= -1.0
+    return out
+
+
+def joint_translations(skeleton: Skeleton, values: np.ndarray, layout) -> np.ndarray:
+    """Each joint's offset in metres per frame: its rest offset, replaced by its
+    position channels where it has any (BVH rigs put them on any joint; the
+    root's are its trajectory). values: (N, C) -> (N, J, 3)."""
+    values = np.asarray(values, dtype=np.float64)
+    out = np.broadcast_to(skeleton.offsets, (values.shape[0],) + skeleton.offsets.shape).copy()
+    for name, dofs, col in _columns(layout):
+        k = skeleton.index[name]
+        for i, d in enumerate(dofs):
+            if d in TRANSLATION_CHANNELS:
+                out[:, k, "xyz".index(d[1])] = values[:, col + i] * skeleton.metres_per_unit
     return out
 
 
 def root_translation(skeleton: Skeleton, values: np.ndarray, layout) -> np.ndarray:
-    """Root translation in metres. values: (N, C) -> (N, 3)."""
+    """The file root's translation in metres. values: (N, C) -> (N, 3)."""
     values = np.asarray(values, dtype=np.float64)
     out = np.zeros((values.shape[0], 3))
     for name, dofs, col in _columns(layout):
-        if name == "root":
+        if skeleton.index[name] == 0:
             for k, d in enumerate(dofs):
-                if d in ("tx", "ty", "tz"):
+                if d in TRANSLATION_CHANNELS:
                     out[:, "xyz".index(d[1])] = values[:, col + k]
     return out * skeleton.metres_per_unit
 
 
-def forward_kinematics(skeleton: Skeleton, local_q: np.ndarray,
-                       translation_m: np.ndarray) -> np.ndarray:
-    """Bone end positions in metres (root: its translation).
+def has_joint_translations(skeleton: Skeleton) -> bool:
+    """Whether any joint but the root carries position channels."""
+    return any(c in TRANSLATION_CHANNELS for ch in skeleton.channels[1:] for c in ch)
 
-    local_q: (N, B, 4), translation_m: (N, 3) -> (N, B, 3).
-    ``W_root = L_root``, ``W_k = W_parent·L_k``, ``end_k = end_parent + W_k·offset_k``.
-    """
+
+def global_rotations(skeleton: Skeleton, local_q: np.ndarray) -> np.ndarray:
+    """World rotation matrices ``W_k = W_parent·L_k``. (N, J, 4) -> (N, J, 3, 3)."""
     local = quaternion_to_matrix(local_q)
-    n, b = local_q.shape[:2]
-    world = np.empty((n, b, 3, 3))
-    pos = np.empty((n, b, 3))
+    world = np.empty_like(local)
     world[:, 0] = local[:, 0]
+    for k in range(1, local.shape[1]):
+        world[:, k] = world[:, skeleton.parents[k]] @ local[:, k]
+    return world
+
+
+def forward_kinematics(skeleton: Skeleton, local_q: np.ndarray, translation_m: np.ndarray,
+                       joint_offsets: np.ndarray | None = None) -> np.ndarray:
+    """Joint points in metres (the root: its translation).
+
+    local_q: (N, J, 4), translation_m: (N, 3) the root's, joint_offsets: (N, J, 3)
+    per-frame offsets where position channels move joints (default: the rest
+    offsets) -> (N, J, 3). ``W_root = L_root``, ``W_k = W_parent·L_k``,
+    ``p_k = p_parent + W·offset_k`` with W the parent's frame (BVH) or the
+    joint's own (Acclaim), as ``skeleton.offset_frame`` says.
+    """
+    world = global_rotations(skeleton, local_q)
+    n, j = local_q.shape[:2]
+    pos = np.empty((n, j, 3))
     pos[:, 0] = translation_m
-    offsets = skeleton.offsets
-    for k in range(1, b):
+    own = skeleton.offset_frame == "own"
+    for k in range(1, j):
         p = skeleton.parents[k]
-        world[:, k] = world[:, p] @ local[:, k]
-        pos[:, k] = pos[:, p] + world[:, k] @ offsets[k]
+        frame = world[:, k] if own else world[:, p]
+        if joint_offsets is None:
+            pos[:, k] = pos[:, p] + frame @ skeleton.offsets[k]
+        else:
+            pos[:, k] = pos[:, p] + np.einsum("nab,nb->na", frame, joint_offsets[:, k])
     return pos
+
+
+# ---- the mirror image ------------------------------------------------------------
+def _reflection_quaternions(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """n_j = quat(−M_j) per joint and n_parent per joint (the root's parent is the
+    world's sagittal plane): (J, 4), (J, 4)."""
+    own = matrix_to_quaternion(-skeleton.reflections)
+    world = matrix_to_quaternion(-WORLD_SAGITTAL[None])[0]
+    parent = np.array([world if p < 0 else own[p] for p in skeleton.parents])
+    return own, parent
+
+
+def mirror_rotations(skeleton: Skeleton, local_q: np.ndarray) -> np.ndarray:
+    """The mirror image of local rotations on any rig: twins swapped and each
+    reflected, ``L*_j = M_parentᵀ·L_twin(j)·M_j``, in quaternions
+    ``q*_j = conj(n_parent)·q_twin(j)·n_j`` with n = quat(−M). (N, J, 4) -> (N, J, 4)."""
+    own, parent = _reflection_quaternions(skeleton)
+    q = local_q[:, skeleton.twins]
+    return canonical_sign(quaternion_multiply(quaternion_multiply(
+        quaternion_conjugate(parent)[None], q), own[None]))
+
+
+def mirror_joint_offsets(skeleton: Skeleton, joint_offsets: np.ndarray) -> np.ndarray:
+    """Mirrored per-frame offsets: ``t*_j = M·t_twin(j)`` with M the reflection of
+    the frame the offset turns in (the root's translation: the world plane).
+    (N, J, 3) -> (N, J, 3)."""
+    out = joint_offsets[:, skeleton.twins].copy()
+    own = skeleton.offset_frame == "own"
+    for k in range(len(skeleton.names)):
+        p = skeleton.parents[k]
+        m = WORLD_SAGITTAL if k == 0 else (skeleton.reflections[k] if own
+                                          else skeleton.reflections[p])
+        out[:, k] = out[:, k] @ m  # M is symmetric for self-twins; M_twin = Mᵀ otherwise
+    return out
+
+
+def mirror_positions(skeleton: Skeleton, positions: np.ndarray) -> np.ndarray:
+    """Mirrored positions with names swapped: ``P*[k] = S·P[twin(k)]``. (N, J, 3)."""
+    return positions[:, skeleton.twins] @ WORLD_SAGITTAL
+
+
+def mirror_values(skeleton: Skeleton, values: np.ndarray, layout) -> np.ndarray:
+    """The mirror image on channels: swap twins' columns, negate ry and rz (and
+    the root's tx). Exact only for skeletons whose twin frames satisfy
+    ``C_r = S·C_l·S`` with the reflection S everywhere (all CMU skeletons);
+    refuses others (use :func:`mirror_channel_values`). (N, C) -> (N, C)."""
+    if not skeleton.channel_mirror_exact():
+        worst = max(skeleton.mirror_asymmetry().items(), key=lambda kv: kv[1])
+        raise SkeletonError(
+            f"skeleton {skeleton.name!r} is not left/right symmetric in its axes "
+            f"(joint {worst[0]} differs by {worst[1]:.3g}); mirror its rotations "
+            "instead of its channels")
+    values = np.asarray(values, dtype=np.float64)
+    cols = {name: (dofs, col) for name, dofs, col in _columns(layout)}
+    out = np.empty_like(values)
+    for name, (dofs, col) in cols.items():
+        twin_dofs, twin_col = cols[skeleton.twin(name)]
+        for k, d in enumerate(dofs):
+            src = values[:, twin_col + k]
+            flip = d in ("ry", "rz") or (skeleton.index[name] == 0 and d == "tx")
+            out[:, col + k] = -src if flip else src
+    return out
+
+
+def channel_values(skeleton: Skeleton, local_q: np.ndarray, joint_offsets: np.ndarray,
+                   layout, angle_unit: str = "deg") -> np.ndarray:
+    """Channel values that give these rotations and offsets (the inverse of
+    :func:`local_quaternions` and :func:`joint_translations`): each joint's
+    ``Cᵀ·L·C`` decomposed in its rotation order. Joints with fewer than three
+    rotation channels must rotate only about those axes.
+    local_q: (N, J, 4), joint_offsets: (N, J, 3) metres -> (N, C)."""
+    n = local_q.shape[0]
+    out = np.zeros((n, sum(len(d) for _, d in layout)))
+    to_unit = 1.0 / _angle_scale(angle_unit)
+    matrices = quaternion_to_matrix(local_q)
+    for name, dofs, col in _columns(layout):
+        k = skeleton.index[name]
+        order = skeleton.rotation_orders[k]
+        angles = {}
+        if order:
+            c = skeleton.axes[k]
+            e = np.swapaxes(c, -1, -2)[None] @ matrices[:, k] @ c[None]
+            full = order + "".join(a for a in "xyz" if a not in order)
+            decomposed = matrix_to_euler(e, full)
+            angles = {a: decomposed[:, i] for i, a in enumerate(full)}
+        for i, d in enumerate(dofs):
+            if d in ROTATION_CHANNELS:
+                out[:, col + i] = angles[d[1]] * to_unit
+            else:
+                out[:, col + i] = joint_offsets[:, k, "xyz".index(d[1])] / skeleton.metres_per_unit
+    return out
+
+
+def mirror_channel_values(skeleton: Skeleton, values: np.ndarray, layout,
+                          angle_unit: str = "deg") -> np.ndarray:
+    """The mirror image of channel values on any rig, through rotations:
+    :func:`mirror_values` where it is exact, else mirror the rotations and offsets
+    and decompose them again. (N, C) -> (N, C)."""
+    if skeleton.channel_mirror_exact():
+        return mirror_values(skeleton, values, layout)
+    q = mirror_rotations(skeleton, local_quaternions(skeleton, values, layout, angle_unit))
+    offsets = mirror_joint_offsets(skeleton, joint_translations(skeleton, values, layout))
+    return channel_values(skeleton, q, offsets, layout, angle_unit)
+
+
+# ---- states -----------------------------------------------------------------------
+def state_frames(skeleton: Skeleton) -> np.ndarray | None:
+    """Constant frames A_j (J, 3, 3) in which every joint's mirror is the CMU rule:
+    ``M_j = A_twin(j)·S·A_jᵀ``, so states ``A_parentᵀ·L_j·A_j`` mirror by swapping
+    twins and ``(w, x, y, z) → (w, x, −y, −z)``. The root role's frame is the rig's
+    ``root_frame`` (left, up, forward), so heading removal sees the body's own
+    vertical. None when every frame is the identity (Acclaim)."""
+    m = skeleton.reflections
+    if np.allclose(m, WORLD_SAGITTAL, atol=1e-12) and np.allclose(skeleton.root_frame, np.eye(3)):
+        return None
+    frames = np.empty_like(m)
+    root = skeleton.index.get(skeleton.roles.get("root", skeleton.names[0]), 0)
+    for k, t in enumerate(skeleton.twins):
+        if k == root:
+            frames[k] = skeleton.root_frame
+        elif t == k:
+            frames[k] = _frame_of_reflection(m[k])
+        elif k < t:
+            frames[k] = np.eye(3)
+        else:
+            frames[k] = m[t] @ WORLD_SAGITTAL
+    return frames
+
+
+def _frame_of_reflection(m: np.ndarray) -> np.ndarray:
+    """A rotation A with ``m = A·S·Aᵀ``: its first column is m's −1 eigenvector."""
+    if np.allclose(m, WORLD_SAGITTAL, atol=1e-12):
+        return np.eye(3)
+    w, v = np.linalg.eigh((m + m.T) / 2)
+    a = v[:, np.argsort(w)]  # the −1 eigenvector first
+    if np.linalg.det(a) < 0:
+        a[:, 2] *= -1
+    return a
 
 
 def states(skeleton: Skeleton, local_q: np.ndarray, joints="paper",
            root: str = "heading-free") -> tuple[np.ndarray, tuple[str, ...]]:
-    """The state Ψ(t): quaternions of a joint set.
+    """The state Ψ(t): quaternions of a joint set, on any rig.
 
-    local_q: (N, B, 4) -> ((N, J, 4), joint names). ``root``: ``heading-free``
-    drops the root's twist about the vertical axis, ``full`` keeps it (the
-    paper), ``none`` leaves the root out.
+    local_q: (N, J, 4) -> ((N, K, 4), joint names). The root role's state is its
+    world rotation; every other joint's is relative to its parent; all are in
+    :func:`state_frames`, where the mirror is the same rule on every rig.
+    ``root``: ``heading-free`` drops the root's twist about the vertical axis,
+    ``full`` keeps it (the paper), ``none`` leaves the root out.
     """
     if root not in ROOT_MODES:
         raise ParameterError(f"unknown root mode {root!r}; choose one of {', '.join(ROOT_MODES)}")
     names = skeleton.joint_set(joints)
+    root_joint = skeleton.roles.get("root", skeleton.names[0])
     if root == "none":
-        names = tuple(n for n in names if n != "root")
+        names = tuple(n for n in names if n != root_joint)
         if not names:
             raise ParameterError("the joint set is only the root, and root mode is 'none'")
-    q = local_q[:, [skeleton.index[n] for n in names]]
-    if root == "heading-free" and "root" in names:
+    idx = [skeleton.index[n] for n in names]
+    q = local_q[:, idx]
+    frames = state_frames(skeleton)
+    r = names.index(root_joint) if root_joint in names else None
+    if r is not None and skeleton.index[root_joint] != 0:
         q = q.copy()
-        r = names.index("root")
+        q[:, r] = matrix_to_quaternion(global_rotations(skeleton, local_q)[:, idx[r]])
+    if frames is not None:
+        a = matrix_to_quaternion(frames)
+        left = np.empty((len(idx), 4))
+        for i, k in enumerate(idx):  # the root role's is a world rotation: no parent frame
+            left[i] = (1.0, 0.0, 0.0, 0.0) if i == r else quaternion_conjugate(a[skeleton.parents[k]])
+        q = canonical_sign(quaternion_multiply(quaternion_multiply(left[None], q), a[idx][None]))
+    if root == "heading-free" and r is not None:
+        q = q.copy()
         q[:, r] = canonical_sign(remove_heading(q[:, r]))
     return q, names
 
@@ -145,33 +337,6 @@ def mirror_permutation(skeleton: Skeleton, names) -> np.ndarray:
 
 
 def mirror_states(q: np.ndarray, permutation: np.ndarray) -> np.ndarray:
-    """The mirror image Ψ*: swap twins, reflect each rotation through the sagittal
-    plane ``(w, x, y, z) -> (w, x, −y, −z)``. q: (N, J, 4) -> (N, J, 4)."""
+    """The mirror image Ψ* of states: swap twins, reflect each rotation through the
+    sagittal plane ``(w, x, y, z) -> (w, x, −y, −z)``. q: (N, J, 4) -> (N, J, 4)."""
     return mirror_quaternion(q[:, permutation])
-
-
-def mirror_positions(skeleton: Skeleton, positions: np.ndarray) -> np.ndarray:
-    """Mirrored positions with names swapped: ``P*[k] = S·P[twin(k)]``. (N, B, 3)."""
-    return positions[:, skeleton.twin_index] @ SAGITTAL
-
-
-def mirror_values(skeleton: Skeleton, values: np.ndarray, layout) -> np.ndarray:
-    """The mirror image on AMC channels: swap l/r bone columns, negate ry and rz
-    (and the root's tx). Exact only for skeletons whose twin axes satisfy
-    ``C_r = S·C_l·S`` (all CMU skeletons); refuses others. (N, C) -> (N, C)."""
-    if not skeleton.channel_mirror_exact():
-        worst = max(skeleton.mirror_asymmetry().items(), key=lambda kv: kv[1])
-        raise SkeletonError(
-            f"skeleton {skeleton.name!r} is not left/right symmetric in its axes "
-            f"(bone {worst[0]} differs by {worst[1]:.3g}); mirror its states "
-            "with mirror_states instead of its AMC channels")
-    values = np.asarray(values, dtype=np.float64)
-    cols = {name: (dofs, col) for name, dofs, col in _columns(layout)}
-    out = np.empty_like(values)
-    for name, (dofs, col) in cols.items():
-        twin_dofs, twin_col = cols[skeleton.twin(name)]
-        for k, d in enumerate(dofs):
-            src = values[:, twin_col + k]
-            flip = d in ("ry", "rz") or (name == "root" and d == "tx")
-            out[:, col + k] = -src if flip else src
-    return out

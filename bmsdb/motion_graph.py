@@ -33,10 +33,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .clip import Clip, find_asf, read_clip
-from .errors import (BmsdbError, FormatVersionError, NotFoundError, ParameterError,
+from .clip import Clip, find_asf
+from .errors import (BmsdbError, NotFoundError, ParameterError,
                      ParseError, SkeletonError)
-from .io.amc import Motion
+from .motion import Motion
+from .versions import check_version, current
 from .kinematics import mirror_states
 from .rotations import (axis_quaternion, heading_angle, quaternion_multiply,
                         quaternion_to_matrix)
@@ -44,7 +45,7 @@ from .splice import (DEFAULT_MIN_JUMP_S, DEFAULT_MIN_SEPARATION_S, DEFAULT_THRES
                      DEFAULT_WINDOW_S, check_compatible, clip_splice_points, frames_of)
 
 FORMAT = "bmsdb-motion-graph"
-VERSION = 1
+VERSION = current(FORMAT)
 
 
 # ---- the graph -------------------------------------------------------------------
@@ -148,9 +149,7 @@ class MotionGraph:
 
         if not isinstance(doc, dict) or doc.get("format") != FORMAT:
             fail(f"not a bmsdb motion graph (no \"format\": \"{FORMAT}\")")
-        if doc.get("version") != VERSION:
-            raise FormatVersionError(f"motion graph version {doc.get('version')!r}; this "
-                                     f"bmsdb reads version {VERSION}", file=file)
+        check_version(FORMAT, doc.get("version"), file)
         try:
             params = dict(doc["parameters"])
             float(params["fps"]), int(params["half_window"])
@@ -225,59 +224,6 @@ def record_of(clip: Clip, archive=None) -> ClipRecord:
     except NotFoundError:
         asf = None
     return ClipRecord(clip.name, clip.fps, clip.frames, clip.skeleton.name, path=path, asf=asf)
-
-
-def load_clips(refs, *, store=None, fps: float | None = None) -> tuple[list[Clip], list[ClipRecord]]:
-    """Clips for a graph: AMC paths or archive names; no refs means every clip of
-    the archive at ``store``."""
-    from .archive import Archive
-    from .clip import load_clip
-
-    refs = list(refs)
-    if not refs:
-        if not Archive.exists(store):
-            raise NotFoundError(f"no clips named, and no archive at {store!r} to take them from")
-        with Archive.open(store) as archive:
-            names = [row["name"] for row in archive.list_clips()]
-            if not names:
-                raise NotFoundError("the archive holds no clips", file=store)
-            clips = [archive.load_clip(n) for n in names]
-        if fps is not None:
-            for c in clips:
-                c.fps = float(fps)
-        return clips, [record_of(c, archive=store) for c in clips]
-    clips, records = [], []
-    for ref in refs:
-        clip = load_clip(ref, fps=fps, store=store)
-        from_file = os.path.exists(os.fspath(ref))
-        clips.append(clip)
-        records.append(record_of(clip, archive=None if from_file else store))
-    return clips, records
-
-
-def load_record(record: ClipRecord, store=None) -> Clip:
-    """The clip a graph records, checked against the frame count it was built with.
-    An archive clip is looked up in the recorded archive, else in ``store`` (an
-    archive that moved)."""
-    from .archive import Archive
-
-    if record.path is not None:
-        if not os.path.exists(record.path):
-            raise NotFoundError("the graph's clip file is gone", file=record.path,
-                                clip=record.name)
-        clip = read_clip(record.path, asf=record.asf, fps=record.fps, name=record.name)
-    else:
-        where = next((w for w in (record.archive, store) if w and Archive.exists(w)), None)
-        if where is None:
-            raise NotFoundError(f"the graph's clip {record.name!r} was in the archive at "
-                                f"{record.archive}, which is not there", clip=record.name)
-        with Archive.open(where) as archive:
-            clip = archive.load_clip(record.name)
-        clip.fps = record.fps
-    if clip.frames != record.frames:
-        raise BmsdbError(f"the clip has {clip.frames} frames, the graph was built on "
-                         f"{record.frames}: rebuild the graph", clip=record.name)
-    return clip
 
 
 # ---- building -----------------------------------------------------------------------
@@ -579,7 +525,7 @@ def synthesize(graph: MotionGraph, clips: list[Clip], segments: list[Segment], *
     if out.angle_unit == "rad":
         values = _radians(values, out.layout)
     motion = Motion(values=values, layout=out.layout, angle_unit=out.angle_unit,
-                    asf_path=out.asf_path)
+                    extras={"asf_header": out.asf_path} if out.asf_path else {})
     return Clip(name, out.skeleton, motion, graph.fps, None,
                 {"synthesized_from": ", ".join(c.name for c in clips)})
 
@@ -879,26 +825,6 @@ def walk(graph: MotionGraph, clips: list[Clip], seconds: float, *, seed: int | N
     return synthesize(graph, clips, segments, name=name), segments
 
 
-def graph_walk(graph_path, seconds: float, out, *, seed: int | None = None,
-               store=None) -> dict:
-    """Load a graph and its clips, walk it, write the AMC (and the skeleton's ASF
-    beside it, as ``<stem>.asf``, when there is none, so bmsdb finds it)."""
-    graph = load_graph(graph_path)
-    clips = [load_record(r, store=store) for r in graph.clips]
-    for c in clips[1:]:
-        check_compatible(clips[0], c)
-    clip, segments = walk(graph, clips, seconds, seed=seed, name=Path(os.fspath(out)).stem)
-    clip.write_amc(out)
-    asf = _asf_beside(graph.clips[0].asf, out)
-    return {"amc": os.fspath(out), "asf": asf, "frames": clip.frames, "fps": clip.fps,
-            "seconds": round(clip.duration, 6), "seed": seed,
-            "skeleton": graph.clips[0].name,
-            "segments": [{"clip": graph.clips[s.clip].name, "mirrored": s.mirrored,
-                          "start": s.start, "end": s.end} for s in segments],
-            "transitions": len(segments) - 1,
-            "mirrored_segments": sum(s.mirrored for s in segments)}
-
-
 def _asf_beside(asf, amc_out) -> str | None:
     """Copy the skeleton next to the AMC under the AMC's stem, unless a file is
     there already; the path bmsdb will find, or None when it has no ASF file."""
@@ -914,13 +840,3 @@ def _asf_beside(asf, amc_out) -> str | None:
         raise BmsdbError(f"cannot copy the skeleton beside the walk: {exc.strerror}",
                          file=target) from None
     return os.fspath(target)
-
-
-def build_graph_file(refs, out, *, store=None, fps: float | None = None, progress=None,
-                     **options) -> MotionGraph:
-    """Load clips (paths, archive names, or the whole archive), build their graph,
-    save it to ``out``. ``options`` go to :func:`build_motion_graph`."""
-    clips, records = load_clips(refs, store=store, fps=fps)
-    graph = build_motion_graph(clips, records, progress=progress, **options)
-    save_graph(graph, out)
-    return graph

@@ -205,3 +205,31 @@ def heading_angle(q: np.ndarray) -> np.ndarray:
     """Heading (twist about +Y) in radians, in (−π, π]. (..., 4) -> (...,)."""
     t = heading_twist(q)
     return 2.0 * np.arctan2(t[..., 2], t[..., 0])
+
+
+def _permutation_parity(i: int, j: int, k: int) -> float:
+    return 1.0 if (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)) else -1.0
+
+
+def matrix_to_euler(m: np.ndarray, product_order: str) -> np.ndarray:
+    """Rotation matrices to Tait–Bryan angles in radians for
+    ``R = R_a(α)·R_b(β)·R_c(γ)``, ``product_order`` = "abc" (three distinct axes,
+    the product left to right; BVH's ``Zrotation Xrotation Yrotation`` is "zxy").
+    At gimbal lock (|β| = 90°) γ is taken as 0. (..., 3, 3) -> (..., 3) (α, β, γ).
+    """
+    m = np.asarray(m, dtype=np.float64)
+    order = product_order.lower()
+    if len(order) != 3 or set(order) != set("xyz"):
+        raise ValueError(f"a Tait-Bryan order names x, y and z once each, not {product_order!r}")
+    i, j, k = (_AXIS_INDEX[a] for a in order)
+    s = _permutation_parity(i, j, k)
+    sin_b = np.clip(s * m[..., i, k], -1.0, 1.0)
+    beta = np.arcsin(sin_b)
+    locked = np.abs(sin_b) > 1.0 - 1e-12
+    alpha = np.arctan2(-s * m[..., j, k], m[..., k, k])
+    gamma = np.arctan2(-s * m[..., i, j], m[..., i, i])
+    if np.any(locked):  # only α + γ (or α − γ) is defined: put it all in α
+        alpha_locked = np.arctan2(s * m[..., k, j], m[..., j, j])
+        alpha = np.where(locked, alpha_locked, alpha)
+        gamma = np.where(locked, 0.0, gamma)
+    return np.stack([alpha, beta, gamma], axis=-1)

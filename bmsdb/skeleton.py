@@ -1,202 +1,207 @@
-"""The skeleton model: bones, hierarchy, rest frames, joint sets and left/right twins.
+"""The source-neutral skeleton: joints, hierarchy, rest offsets, channels, twins, roles.
 
-A :class:`Skeleton` is what an ASF file says, in a form the kinematics can use:
-bones in parent-before-child order with ``root`` at index 0, each with its rest
-direction (a world unit vector), length in metres, axis matrix ``C`` and degrees
-of freedom. It holds no motion.
+A :class:`Skeleton` is what any reader (ASF, BVH, a live stream's header) says
+about a body, in one form the kinematics, the spectra and the archive use
+without knowing the file it came from:
+
+* ``names`` (J,) joints, parents before children, the file's root at index 0;
+  ``parents`` (J,) the index of each joint's parent (−1 for the root).
+* ``offsets`` (J, 3) metres: the rest vector from the parent's point to the
+  joint's point. ``offset_frame`` says in which frame it turns: ``"parent"``
+  (BVH: ``p_k = p_parent + W_parent·offset_k``) or ``"own"`` (Acclaim, where a
+  bone's own rotation moves its own segment: ``p_k = p_parent + W_k·offset_k``).
+  ``end_sites`` (J, 3): the tip of a joint without children (zero where none).
+* ``channels`` per joint: the names of its channels in the file's order, in
+  bmsdb's spelling ``tx ty tz rx ry rz``; ``rotation_orders`` per joint: the
+  axes of its rotation channels in the order of the matrix product, left to
+  right (Acclaim ``rx ry rz`` is ``zyx``, i.e. ``Rz·Ry·Rx``; BVH ``Zrotation
+  Xrotation Yrotation`` is ``zxy``); ``axes`` (J, 3, 3) each joint's channel
+  frame C in the rest frame, so that its rotation is ``C·E·Cᵀ``.
+* ``twins`` (J,) each joint's left/right counterpart (itself when unpaired);
+  ``roles`` {role: joint name} (``root``, ``left_hip``, ``right_elbow``, ``head``
+  …, see :data:`ROLE_JOINT_SETS`); ``reflections`` (J, 3, 3) the constant
+  reflection M_j of each joint's frame through the body's sagittal plane
+  (``L*_j = M_parentᵀ·L_twin(j)·M_j``); ``up`` the source's up axis, ``unit``
+  its length unit (``metres_per_unit`` converts).
+
+It holds no motion and knows no file format: ``source`` is an opaque object
+the reader that made it may use to write the skeleton back.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import Any, Mapping
 
 import numpy as np
 
-from .errors import ParameterError, SkeletonError
-from .rotations import SAGITTAL, euler_to_matrix
+from .errors import ParameterError
 
-INCH_M = 0.0254
-ROTATION_DOFS = ("rx", "ry", "rz")
-TRANSLATION_DOFS = ("tx", "ty", "tz")
+ROTATION_CHANNELS = ("rx", "ry", "rz")
+TRANSLATION_CHANNELS = ("tx", "ty", "tz")
+#: Backwards-compatible names (Acclaim calls channels "dofs").
+ROTATION_DOFS, TRANSLATION_DOFS = ROTATION_CHANNELS, TRANSLATION_CHANNELS
+#: The world's sagittal reflection: +X is the subject's left, +Y up, +Z forward.
+WORLD_SAGITTAL = np.diag([-1.0, 1.0, 1.0])
 
-#: Named joint sets (DESIGN.md §3). ``paper`` is the paper's 15 joints.
-JOINT_SETS: dict[str, tuple[str, ...]] = {
-    "paper": ("root", "lowerback", "upperback", "thorax", "lowerneck", "upperneck",
-              "head", "lfemur", "rfemur", "ltibia", "rtibia", "lhumerus", "rhumerus",
-              "lradius", "rradius"),
-    "spine": ("lowerback", "upperback", "thorax", "lowerneck", "upperneck", "head"),
-    "legs": ("lfemur", "ltibia", "lfoot", "ltoes", "rfemur", "rtibia", "rfoot", "rtoes"),
-    "arms": ("lclavicle", "lhumerus", "lradius", "lwrist", "lhand", "lfingers", "lthumb",
-             "rclavicle", "rhumerus", "rradius", "rwrist", "rhand", "rfingers", "rthumb"),
+#: Named joint sets, by role (DESIGN.md §3), so they mean the same on every rig.
+#: ``paper`` is the paper's 15 joints; a role the rig lacks is left out.
+ROLE_JOINT_SETS: dict[str, tuple[str, ...]] = {
+    "paper": ("root", "spine", "spine_upper", "chest", "neck", "neck_upper", "head",
+              "left_hip", "right_hip", "left_knee", "right_knee",
+              "left_shoulder", "right_shoulder", "left_elbow", "right_elbow"),
+    "spine": ("spine", "spine_upper", "chest", "neck", "neck_upper", "head"),
+    "legs": ("left_hip", "left_knee", "left_ankle", "left_toes",
+             "right_hip", "right_knee", "right_ankle", "right_toes"),
+    "arms": ("left_clavicle", "left_shoulder", "left_elbow", "left_wrist", "left_hand",
+             "left_fingers", "left_thumb", "right_clavicle", "right_shoulder",
+             "right_elbow", "right_wrist", "right_hand", "right_fingers", "right_thumb"),
 }
-#: ``all``: every bone that rotates (root included), resolved per skeleton.
+#: ``all``: every joint that rotates, resolved per skeleton.
 JOINT_SET_NAMES = ("paper", "all", "spine", "legs", "arms")
 
 
-@dataclass(frozen=True)
-class Bone:
-    """One ASF bone, in the file's own units (length in ASF units, angles in degrees)."""
-
-    name: str
-    id: int | None
-    direction: tuple[float, float, float]
-    length: float
-    axis: tuple[float, float, float]
-    axis_order: str
-    dof: tuple[str, ...] = ()
-    limits: tuple[tuple[float, float], ...] = ()
+def _array(value, shape, dtype=float) -> np.ndarray:
+    out = np.array(value, dtype=dtype)
+    out.setflags(write=False)
+    if out.shape != shape:
+        raise ParameterError(f"skeleton array has shape {out.shape}, expected {shape}")
+    return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Skeleton:
-    """An Acclaim skeleton.
-
-    ``bones`` excludes the root; ``names`` is ``("root",) + bone names`` in an
-    order where every parent comes before its children; ``parents[k]`` is the
-    index in ``names`` of bone k's parent (−1 for the root). Angles are stored in
-    degrees whatever the ASF said; ``length_unit`` is the ASF ``:units length``.
-    """
+    """A source-neutral skeleton (see the module docstring for every field)."""
 
     name: str
-    bones: tuple[Bone, ...]
-    parent_of: dict = field(hash=False)
-    length_unit: float = 1.0
-    mass_unit: float = 1.0
-    angle_unit: str = "deg"
-    version: str = "1.10"
-    root_order: tuple[str, ...] = ("tx", "ty", "tz", "rx", "ry", "rz")
-    root_axis: str = "xyz"
-    root_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    root_orientation: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    documentation: str = ""
+    names: tuple[str, ...]
+    parents: np.ndarray
+    offsets: np.ndarray
+    channels: tuple[tuple[str, ...], ...]
+    rotation_orders: tuple[str, ...]
+    axes: np.ndarray | None = None
+    end_sites: np.ndarray | None = None
+    offset_frame: str = "parent"
+    twins: np.ndarray | None = None
+    roles: Mapping[str, str] = field(default_factory=dict)
+    reflections: np.ndarray | None = None
+    root_frame: np.ndarray | None = None
+    metres_per_unit: float = 1.0
+    unit: str = "m"
+    up: str = "y"
+    rig: str = ""
+    source_format: str = ""
+    source: Any = field(default=None, repr=False)
+
+    def __post_init__(self):
+        n = len(self.names)
+        put = object.__setattr__
+        put(self, "names", tuple(self.names))
+        put(self, "parents", _array(self.parents, (n,), np.intp))
+        put(self, "offsets", _array(self.offsets, (n, 3)))
+        put(self, "axes", _array(np.broadcast_to(np.eye(3), (n, 3, 3)) if self.axes is None
+                                 else self.axes, (n, 3, 3)))
+        put(self, "end_sites", _array(np.zeros((n, 3)) if self.end_sites is None
+                                      else self.end_sites, (n, 3)))
+        put(self, "twins", _array(np.arange(n) if self.twins is None else self.twins, (n,),
+                                  np.intp))
+        put(self, "reflections", _array(np.broadcast_to(WORLD_SAGITTAL, (n, 3, 3))
+                                        if self.reflections is None else self.reflections,
+                                        (n, 3, 3)))
+        put(self, "root_frame", _array(np.eye(3) if self.root_frame is None
+                                       else self.root_frame, (3, 3)))
+        put(self, "roles", dict(self.roles))
+        if len(self.channels) != n or len(self.rotation_orders) != n:
+            raise ParameterError("a skeleton needs channels and a rotation order per joint")
+        if self.offset_frame not in ("parent", "own"):
+            raise ParameterError(f"offset_frame is 'parent' or 'own', not {self.offset_frame!r}")
+        if n == 0 or self.parents[0] != -1 or any(
+                not 0 <= p < k for k, p in enumerate(self.parents[1:], start=1)):
+            raise ParameterError("joints must list parents before children, the root first")
+        if not np.array_equal(self.twins[self.twins], np.arange(n)):
+            raise ParameterError("left/right twins must pair joints both ways")
+        unknown = sorted(set(self.roles.values()) - set(self.names))
+        if unknown:
+            raise ParameterError(f"roles name joints the skeleton lacks: {', '.join(unknown)}")
+
+    def __repr__(self) -> str:
+        return f"Skeleton({self.name!r}, joints={len(self.names)}, source={self.source_format!r})"
 
     # ---- structure -------------------------------------------------------
-    @cached_property
-    def names(self) -> tuple[str, ...]:
-        children: dict[str, list[str]] = {}
-        for bone in self.bones:
-            children.setdefault(self.parent_of[bone.name], []).append(bone.name)
-        order, stack = [], ["root"]
-        while stack:
-            name = stack.pop()
-            order.append(name)
-            stack.extend(reversed(children.get(name, [])))
-        return tuple(order)
-
     @cached_property
     def index(self) -> dict[str, int]:
         return {name: k for k, name in enumerate(self.names)}
 
-    @cached_property
-    def parents(self) -> np.ndarray:
-        return np.array([-1] + [self.index[self.parent_of[n]] for n in self.names[1:]])
-
-    def bone(self, name: str) -> Bone:
-        for bone in self.bones:
-            if bone.name == name:
-                return bone
-        raise SkeletonError(f"the skeleton has no bone {name!r}")
-
-    @cached_property
-    def _bone_by_name(self) -> dict[str, Bone]:
-        return {b.name: b for b in self.bones}
+    def joint(self, name: str) -> int:
+        try:
+            return self.index[name]
+        except KeyError:
+            raise ParameterError(f"skeleton {self.name!r} has no joint {name!r}") from None
 
     def dof_of(self, name: str) -> tuple[str, ...]:
-        """The channels of a bone in AMC order (the root's come from ``order``)."""
-        return self.root_order if name == "root" else self._bone_by_name[name].dof
+        """The channels of a joint, in the file's order."""
+        return self.channels[self.joint(name)]
 
     @cached_property
     def rotating(self) -> tuple[str, ...]:
-        """Bones with at least one rotational degree of freedom, root first."""
-        return tuple(n for n in self.names
-                     if any(d in ROTATION_DOFS for d in self.dof_of(n)))
+        """Joints with at least one rotation channel, root first."""
+        return tuple(n for n, ch in zip(self.names, self.channels)
+                     if any(c in ROTATION_CHANNELS for c in ch))
 
-    # ---- geometry (SI units, world-aligned rest frame) -------------------
+    @cached_property
+    def children(self) -> tuple[tuple[int, ...], ...]:
+        out: list[list[int]] = [[] for _ in self.names]
+        for k, p in enumerate(self.parents[1:], start=1):
+            out[p].append(k)
+        return tuple(tuple(c) for c in out)
+
+    # ---- geometry (metres, rest frame) -----------------------------------
     @property
-    def metres_per_unit(self) -> float:
-        """ASF ``length 0.45`` means one unit is 1/0.45 inch (CMU convention)."""
-        return INCH_M / self.length_unit
-
-    @cached_property
-    def offsets(self) -> np.ndarray:
-        """Rest vector ``length·direction`` of every bone in metres, (B, 3); root 0."""
-        out = np.zeros((len(self.names), 3))
-        for k, name in enumerate(self.names[1:], start=1):
-            b = self._bone_by_name[name]
-            out[k] = np.asarray(b.direction) * b.length * self.metres_per_unit
-        return out
-
-    @cached_property
     def axis_matrices(self) -> np.ndarray:
-        """Axis matrices C (B, 3, 3): the bone's local frame in the world rest frame."""
-        angles, orders = [self.root_orientation], [self.root_axis]
-        for name in self.names[1:]:
-            b = self._bone_by_name[name]
-            angles.append(b.axis)
-            orders.append(b.axis_order)
-        out = np.empty((len(self.names), 3, 3))
-        for k, (a, order) in enumerate(zip(angles, orders)):
-            out[k] = euler_to_matrix(np.radians(a), order)
-        return out
+        """Each joint's channel frame C (J, 3, 3) (Acclaim's ``axis``)."""
+        return self.axes
 
     @cached_property
-    def height(self) -> float:
-        """Rest height in metres: top of the head minus the lowest bone end."""
+    def rest_positions(self) -> np.ndarray:
+        """Joint points of the rest pose (every rotation the identity), (J, 3)."""
         rest = np.zeros((len(self.names), 3))
         for k in range(1, len(self.names)):
             rest[k] = rest[self.parents[k]] + self.offsets[k]
-        return float(rest[:, 1].max() - rest[:, 1].min())
+        return rest
+
+    @cached_property
+    def height(self) -> float:
+        """Rest height in metres along the up axis (Y in the model)."""
+        rest = self.rest_positions
+        tips = rest + np.where(np.any(self.end_sites != 0, axis=1)[:, None], self.end_sites, 0)
+        ys = np.concatenate([rest[:, 1], tips[:, 1]])
+        return float(ys.max() - ys.min())
 
     # ---- left / right ----------------------------------------------------
-    @cached_property
+    @property
     def twin_index(self) -> np.ndarray:
-        """For every bone, the index of its left/right twin (itself if unpaired)."""
-        out = np.arange(len(self.names))
-        for k, name in enumerate(self.names):
-            if len(name) > 1 and name[0] in "lr":
-                other = ("r" if name[0] == "l" else "l") + name[1:]
-                if other in self.index:
-                    out[k] = self.index[other]
-        return out
+        return self.twins
 
     def twin(self, name: str) -> str:
-        return self.names[self.twin_index[self.index[name]]]
+        return self.names[self.twins[self.joint(name)]]
 
-    def mirror_asymmetry(self) -> dict[str, float]:
-        """Per pair ``‖C_r − S·C_l·S‖`` (max abs entry) and dof mismatch as inf.
-
-        Zero (to rounding) for CMU skeletons, which is what makes the channel-level
-        mirror (swap, negate ry and rz) exact.
-        """
-        out = {}
-        for k, t in enumerate(self.twin_index):
-            name = self.names[k]
-            if t == k or name[0] != "l":
-                continue
-            if self.dof_of(name) != self.dof_of(self.names[t]):
-                out[name] = float("inf")
-                continue
-            diff = self.axis_matrices[t] - SAGITTAL @ self.axis_matrices[k] @ SAGITTAL
-            out[name] = float(np.abs(diff).max())
-        for k, t in enumerate(self.twin_index):
-            if t == k:
-                diff = self.axis_matrices[k] - SAGITTAL @ self.axis_matrices[k] @ SAGITTAL
-                out[self.names[k]] = float(np.abs(diff).max())
-        return out
-
-    def channel_mirror_exact(self, tol: float = 1e-9) -> bool:
-        """True when swapping l/r lines and negating ry, rz mirrors every rotation."""
-        return all(v <= tol for v in self.mirror_asymmetry().values())
+    def _parent_reflection(self, k: int) -> np.ndarray:
+        p = self.parents[k]
+        return WORLD_SAGITTAL if p < 0 else self.reflections[p]
 
     def offset_asymmetry(self) -> np.ndarray:
-        """Per bone ``‖v_k − S·v_twin(k)‖`` in metres, (B,): how far the rest
-        skeleton is from its own mirror image, bone by bone."""
-        mirrored = self.offsets[self.twin_index] @ SAGITTAL
-        return np.linalg.norm(self.offsets - mirrored, axis=1)
+        """Per joint how far the rest skeleton is from its own mirror image, in
+        metres (J,): ``‖M·offset_k − offset_twin(k)‖`` with M the reflection of
+        the frame the offset turns in."""
+        out = np.zeros(len(self.names))
+        for k, t in enumerate(self.twins):
+            m = self.reflections[k] if self.offset_frame == "own" else self._parent_reflection(k)
+            out[k] = np.linalg.norm(m @ self.offsets[k] - self.offsets[t])
+        return out
 
     def chain_asymmetry(self) -> np.ndarray:
-        """Per bone the sum of :meth:`offset_asymmetry` along its chain to the root,
-        in metres, (B,): a bound on how far forward kinematics of a mirrored motion
+        """Per joint the sum of :meth:`offset_asymmetry` along its chain to the root,
+        in metres, (J,): a bound on how far forward kinematics of a mirrored motion
         can land from the mirrored positions (rotations keep lengths)."""
         own = self.offset_asymmetry()
         out = np.zeros_like(own)
@@ -204,53 +209,95 @@ class Skeleton:
             out[k] = out[self.parents[k]] + own[k]
         return out
 
+    def mirror_asymmetry(self) -> dict[str, float]:
+        """Per joint how far the channel-level mirror (swap twins' channels, negate
+        ``ry`` and ``rz``) is from the rotation mirror: ``‖C_twin − S·C·S‖`` (max
+        abs entry), inf where twins' channels differ or a reflection is not S.
+        Zero (to rounding) for CMU skeletons."""
+        out = {}
+        for k, t in enumerate(self.twins):
+            name = self.names[k]
+            if k > t:
+                continue
+            if (self.channels[k] != self.channels[t]
+                    or self.rotation_orders[k] != self.rotation_orders[t]
+                    or not np.allclose(self.reflections[k], WORLD_SAGITTAL)
+                    or not np.allclose(self.reflections[t], WORLD_SAGITTAL)):
+                out[name] = float("inf")
+                continue
+            diff = self.axes[t] - WORLD_SAGITTAL @ self.axes[k] @ WORLD_SAGITTAL
+            out[name] = float(np.abs(diff).max())
+        return out
+
+    def channel_mirror_exact(self, tol: float = 1e-9) -> bool:
+        """True when swapping twins' channels and negating ry, rz (and the root's
+        tx) mirrors every rotation exactly."""
+        return all(v <= tol for v in self.mirror_asymmetry().values())
+
     # ---- joint sets ------------------------------------------------------
+    def role_joint(self, role: str) -> str | None:
+        return self.roles.get(role)
+
     def joint_set(self, joints: str | tuple | list = "paper") -> tuple[str, ...]:
-        """Resolve a joint-set name or a list of bone names to rotating bone names."""
+        """Resolve a joint-set name (by role) or a list of joint names to rotating joints."""
         if isinstance(joints, str):
             if joints == "all":
                 return self.rotating
-            if joints not in JOINT_SETS:
+            if joints not in ROLE_JOINT_SETS:
                 raise ParameterError(
                     f"unknown joint set {joints!r}; choose one of {', '.join(JOINT_SET_NAMES)}")
-            names = JOINT_SETS[joints]
+            names = tuple(self.roles[r] for r in ROLE_JOINT_SETS[joints] if r in self.roles)
+            if not names:
+                raise ParameterError(f"skeleton {self.name!r} has no joint with a role of "
+                                     f"the set {joints!r}; name the roles in a rig file")
         else:
             names = tuple(joints)
             if not names:
                 raise ParameterError("a joint set needs at least one joint")
-        rotating = set(self.rotating)
+        rotating = set(self.rotating) | {self.roles.get("root")}
         missing = [n for n in names if n not in rotating]
         if missing:
             raise ParameterError(
-                f"skeleton {self.name!r} has no rotating bone {', '.join(missing)}")
+                f"skeleton {self.name!r} has no rotating joint {', '.join(missing)}")
         return tuple(names)
 
     # ---- derived skeletons ------------------------------------------------
+    def replace(self, **changes) -> "Skeleton":
+        fields = {f: getattr(self, f) for f in self.__dataclass_fields__}
+        fields.update(changes)
+        return Skeleton(**fields)
+
     def symmetrized(self) -> "Skeleton":
-        """A left/right-symmetric copy: each right bone becomes the mirror of its
-        left twin, each unpaired bone loses its lateral component. On it, forward
-        kinematics of the mirrored motion equals the mirrored positions exactly."""
-        new = []
-        for bone in self.bones:
-            d = np.asarray(bone.direction, dtype=float)
-            axis = bone.axis
-            if bone.name[0] == "r" and self.twin(bone.name) != bone.name:
-                left = self._bone_by_name[self.twin(bone.name)]
-                d = np.asarray(left.direction) * np.array([-1.0, 1.0, 1.0])
-                length = left.length
-                axis = (left.axis[0], -left.axis[1], -left.axis[2])
-                order, dof = left.axis_order, left.dof
-            else:
-                length, order, dof = bone.length, bone.axis_order, bone.dof
-                if self.twin(bone.name) == bone.name:
-                    d = d * np.array([0.0, 1.0, 1.0])
-                    d = d / np.linalg.norm(d) if np.linalg.norm(d) > 0 else np.array([0.0, 1.0, 0.0])
-                    axis = (axis[0], 0.0, 0.0)
-            new.append(Bone(bone.name, bone.id, tuple(float(x) for x in d), length,
-                            tuple(float(x) for x in axis), order, dof, bone.limits))
-        return Skeleton(name=self.name + "-symmetrized", bones=tuple(new),
-                        parent_of=dict(self.parent_of), length_unit=self.length_unit,
-                        mass_unit=self.mass_unit, angle_unit=self.angle_unit,
-                        version=self.version, root_order=self.root_order,
-                        root_axis=self.root_axis, root_position=(0.0, 0.0, 0.0),
-                        root_orientation=(0.0, 0.0, 0.0))
+        """A left/right-symmetric copy: each twin of a left-listed joint becomes its
+        mirror (offset, end site, channel frame, channels), each unpaired joint loses
+        what breaks its own symmetry. On it, forward kinematics of the mirrored
+        motion equals the mirrored positions exactly. Needs the world-plane
+        reflection S on every joint (Acclaim, symmetric BVH rigs)."""
+        s = WORLD_SAGITTAL
+        if not np.allclose(self.reflections, s):
+            raise ParameterError("symmetrized() needs the reflection S on every joint")
+        offsets, ends = self.offsets.copy(), self.end_sites.copy()
+        axes, channels, orders = self.axes.copy(), list(self.channels), list(self.rotation_orders)
+        for k, t in enumerate(self.twins):
+            if t == k:
+                offsets[k] = (offsets[k] + s @ offsets[k]) / 2
+                if k > 0 and np.linalg.norm(self.offsets[k]) > 0 and np.linalg.norm(offsets[k]) > 0:
+                    offsets[k] *= np.linalg.norm(self.offsets[k]) / np.linalg.norm(offsets[k])
+                ends[k] = (ends[k] + s @ ends[k]) / 2
+                axes[k] = _symmetric_frame(axes[k])
+            elif k > t:  # the later of the two becomes the mirror of the earlier
+                offsets[k], ends[k] = s @ offsets[t], s @ ends[t]
+                axes[k] = s @ axes[t] @ s
+                channels[k], orders[k] = channels[t], orders[t]
+        return self.replace(name=self.name + "-symmetrized", offsets=offsets, end_sites=ends,
+                            axes=axes, channels=tuple(channels), rotation_orders=tuple(orders),
+                            source=None)
+
+
+def _symmetric_frame(c: np.ndarray) -> np.ndarray:
+    """The nearest rotation that commutes with S: a turn about the lateral axis."""
+    angle = np.arctan2(c[2, 1] - c[1, 2], c[1, 1] + c[2, 2])
+    out = np.eye(3)
+    out[1, 1] = out[2, 2] = np.cos(angle)
+    out[2, 1], out[1, 2] = np.sin(angle), -np.sin(angle)
+    return out

@@ -11,7 +11,7 @@ from sqlalchemy import delete
 
 import bmsdb
 from bmsdb.archive import Archive
-from bmsdb.clip import load_clip
+from bmsdb.archive import load_clip
 from bmsdb.errors import FormatVersionError, NotFoundError, ParameterError, StoreError
 from bmsdb.store.models import Clip as ClipRow
 from test_archive_support import (FIXTURE_CLIPS, SHEET, copy_fixtures, db_url,  # noqa: F401
@@ -268,7 +268,7 @@ def test_a_shared_catalogue_belongs_to_one_archive(tmp_path, pg_url):  # noqa: F
         Archive.init(tmp_path / "second", db_url=pg_url)
     assert not (tmp_path / "second" / "archive.json").exists()
     with Archive.init(tmp_path / "first", db_url=pg_url) as again:  # idempotent
-        assert again.info()["schema_revision"] == "0001"
+        assert again.info()["schema_revision"] == migrate.head_revision()
 
 
 def test_init_is_idempotent_and_records_its_settings(tmp_path):

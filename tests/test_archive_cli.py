@@ -27,7 +27,7 @@ def cli(capsys):
 def store(tmp_path, cli):
     root = tmp_path / "archive"
     code, out, _ = cli("--store", root, "init", "--json")
-    assert code == 0 and json.loads(out)["schema_revision"] == "0001"
+    assert code == 0 and json.loads(out)["schema_revision"] == "0002"
     return root
 
 
@@ -119,7 +119,7 @@ def test_strict_leaves_the_archive_byte_for_byte(cli, store, tmp_path, damaged):
 def test_nothing_to_ingest_is_a_clear_error(cli, store, tmp_path):
     (tmp_path / "empty").mkdir()
     code, _, err = cli("--store", store, "ingest", tmp_path / "empty")
-    assert code == 3 and "no AMC files" in err
+    assert code == 3 and "no motion files (*.amc" in err
     code, _, err = cli("--store", store, "ingest", tmp_path / "absent")
     assert code == 3 and "no such file or folder" in err
 

@@ -168,7 +168,6 @@ def test_an_index_rebuild_while_an_ingest_commits_leaves_the_index_fresh(tmp_pat
     the rebuild has read the catalogue when an ingest commits a clip, then the
     ingest waits for the index lock while the rebuild saves. The ingest must
     still add its clip (it once took the rebuilt index for up to date)."""
-    from bmsdb.retrieval import index_status, rebuild_index
     variants = make_variants(tmp_path / "in", per_source=2)
     store = tmp_path / "archive"
     with Archive.init(store) as archive:
@@ -186,10 +185,10 @@ def test_an_index_rebuild_while_an_ingest_commits_leaves_the_index_fresh(tmp_pat
         time.sleep(0.3)
 
     with Archive.open(store) as archive:
-        rebuild_index(archive, progress=progress)
+        archive.rebuild_index(progress=progress)
         code, _, err = finish(late["ingest"])
         assert code == 0, err
-        status = index_status(archive)
+        status = archive.index_status()
         assert not status["stale"] and status["clips"] == 3, status
     assert_whole(store, _References(variants), "after the rebuild and the ingest")
 

@@ -33,7 +33,7 @@ import numpy as np
 
 import bmsdb
 from bmsdb.archive import Archive
-from bmsdb.retrieval import DESCRIPTOR_KIND, index_folder, index_status
+from bmsdb.store.motif_rows import DESCRIPTOR_KIND
 from bmsdb.store.models import Descriptor
 from bmsdb_cli.main import main
 from conftest import FIXTURES, ROOT
@@ -98,10 +98,10 @@ def assert_whole(store: Path, references: dict, context: str) -> list[str]:
         on_disk = sorted(p.name for p in (store / "clips").iterdir())
         assert on_disk == sorted(f"{n}.h5" for n in names), (context, on_disk, names)
         assert list((store / "tmp").iterdir()) == [], context
-        leftovers = [p.name for p in index_folder(archive).iterdir()
+        leftovers = [p.name for p in archive.index_folder.iterdir()
                      if p.name != ".lock" and ".tmp" in p.name]
         assert leftovers == [], (context, "index debris", leftovers)
-        status = index_status(archive)
+        status = archive.index_status()
         assert (not names) or (status["exists"] and not status["stale"]), (context, status)
         if names:
             assert status["clips"] == len(names), (context, status)
@@ -125,7 +125,7 @@ def _assert_pose_index_matches(archive, context: str) -> None:
     from bmsdb.index import ANALYSIS_FPS, INDEX_JOINTS, INDEX_ROOT, PoseIndex
     from bmsdb.motifs import analysis_frames
     from bmsdb.spectra.metrics import embed
-    pose = PoseIndex.open(index_folder(archive))
+    pose = PoseIndex.open(archive.index_folder)
     ivf = faiss.try_extract_index_ivf(pose.index) if pose.factory != "Flat" else None
     assert (pose.factory == "Flat") == isinstance(pose.index, faiss.IndexIDMap2) and \
         (pose.factory == "Flat" or ivf is not None), (context, pose.factory, type(pose.index))
@@ -141,8 +141,7 @@ def _assert_pose_index_matches(archive, context: str) -> None:
 def _assert_descriptor_index_matches(archive, context: str) -> None:
     from sqlalchemy import select
 
-    from bmsdb.retrieval import _descriptor_indexes
-    indexes = _descriptor_indexes(archive)
+    indexes = archive.descriptor_indexes()
     with archive.catalogue.session() as s:
         rows = list(s.execute(select(Descriptor.clip_id, Descriptor.segment_id)
                               .where(Descriptor.kind == DESCRIPTOR_KIND)))

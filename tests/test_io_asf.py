@@ -18,13 +18,13 @@ def asf_text():
 
 def test_reads_units_root_bones_limits_and_hierarchy():
     sk = bmsdb.read_asf(FIXTURES / "07.asf")
-    assert sk.length_unit == 0.45 and sk.angle_unit == "deg" and sk.mass_unit == 1.0
-    assert sk.root_order == ("tx", "ty", "tz", "rx", "ry", "rz") and sk.root_axis == "xyz"
-    assert len(sk.bones) == 30 and sk.names[0] == "root" and len(sk.names) == 31
-    femur = sk.bone("lfemur")
+    assert sk.source.length_unit == 0.45 and sk.source.angle_unit == "deg" and sk.source.mass_unit == 1.0
+    assert sk.source.root_order == ("tx", "ty", "tz", "rx", "ry", "rz") and sk.source.root_axis == "xyz"
+    assert len(sk.source.bones) == 30 and sk.names[0] == "root" and len(sk.names) == 31
+    femur = sk.source.bone("lfemur")
     assert femur.dof == ("rx", "ry", "rz") and femur.axis == (0.0, 0.0, 20.0)
     assert femur.limits == ((-160.0, 20.0), (-70.0, 70.0), (-60.0, 70.0))
-    assert sk.parent_of["ltibia"] == "lfemur" and sk.parent_of["lhipjoint"] == "root"
+    assert sk.source.parent_of["ltibia"] == "lfemur" and sk.source.parent_of["lhipjoint"] == "root"
     # parents come before children
     assert all(sk.parents[k] < k for k in range(1, len(sk.names)))
     assert sk.metres_per_unit == pytest.approx(0.0254 / 0.45)
@@ -34,19 +34,19 @@ def test_shared_skeletons_match_the_plain_reader(shared_cmu):
     for asf in sorted(shared_cmu.glob("*.asf")):
         sk = bmsdb.read_asf(asf)
         bones, parent, unit = plain_read_asf(asf)
-        assert set(bones) == {b.name for b in sk.bones} and unit == sk.length_unit
+        assert set(bones) == {b.name for b in sk.source.bones} and unit == sk.source.length_unit
         for name, b in bones.items():
-            ours = sk.bone(name)
+            ours = sk.source.bone(name)
             np.testing.assert_allclose(ours.direction, b["direction"], atol=1e-15)
             assert ours.length == b["length"] and list(ours.dof) == b["dof"]
-            assert sk.parent_of[name] == parent[name]
+            assert sk.source.parent_of[name] == parent[name]
 
 
 def test_radian_skeletons_are_kept_in_degrees(asf_text):
     text = asf_text.replace("angle deg", "angle rad").replace("axis 0 0 20  XYZ", "axis 0 0 0.5  XYZ")
     sk = parse_asf(text)
-    assert sk.angle_unit == "rad"
-    assert sk.bone("lfemur").axis[2] == pytest.approx(np.degrees(0.5))
+    assert sk.source.angle_unit == "rad"
+    assert sk.source.bone("lfemur").axis[2] == pytest.approx(np.degrees(0.5))
 
 
 BAD_ASF = {

@@ -157,7 +157,7 @@ def test_any_dof_order_follows_the_general_path():
     from bmsdb.io.asf import parse_asf
     text = (FIXTURES / "07.asf").read_text().replace("dof rx ry rz", "dof rz rx ry", 1)
     sk = parse_asf(text, name="07")
-    assert sk.bone("lfemur").dof == ("rz", "rx", "ry")
+    assert sk.source.bone("lfemur").dof == ("rz", "rx", "ry")
     from bmsdb.io.amc import channel_layout
     layout = channel_layout(sk)
     rng = np.random.default_rng(4)
@@ -165,7 +165,7 @@ def test_any_dof_order_follows_the_general_path():
     q = local_quaternions(sk, values, layout)
     col = dict((n, c) for n, c in zip([n for n, _ in layout],
                                        np.cumsum([0] + [len(d) for _, d in layout])))
-    bone = {"axis": list(sk.bone("lfemur").axis), "dof": ["rz", "rx", "ry"]}
+    bone = {"axis": list(sk.source.bone("lfemur").axis), "dof": ["rz", "rx", "ry"]}
     for f in range(7):
         v = values[f, col["lfemur"]:col["lfemur"] + 3]
         np.testing.assert_allclose(quaternion_to_matrix(q[f, sk.index["lfemur"]]),

@@ -20,7 +20,8 @@ from conftest import FIXTURES, ROOT
 from test_archive_support import folder_digest, pg_url, same_bits  # noqa: F401
 
 TABLES = {"archive_info", "subjects", "skeletons", "clips", "segments", "motif_labels",
-          "descriptors", "index_state"}
+          "descriptors"}
+HEAD = "0002"
 
 
 def tables(engine) -> set[str]:
@@ -33,11 +34,11 @@ def up_down_up(url: str) -> None:
         assert tables(engine) == set()
         migrate.upgrade(engine)
         assert tables(engine) == TABLES == set(Base.metadata.tables)
-        assert migrate.current_revision(engine) == migrate.head_revision() == "0001"
+        assert migrate.current_revision(engine) == migrate.head_revision() == HEAD
         migrate.downgrade(engine, "base")
         assert tables(engine) == set() and migrate.current_revision(engine) is None
         migrate.upgrade(engine)
-        assert migrate.current_revision(engine) == "0001"
+        assert migrate.current_revision(engine) == HEAD
         assert migrate.schema_drift(engine) == []  # what `alembic check` checks
     finally:
         engine.dispose()
@@ -91,7 +92,7 @@ def test_migrations_run_from_an_installed_wheel(tmp_path):
                          cwd=tmp_path)
     assert ran.returncode == 0, ran.stderr
     revision, clips, where = ran.stdout.split()
-    assert (revision, clips) == ("0001", "1") and where.startswith(str(installed))
+    assert (revision, clips) == (HEAD, "1") and where.startswith(str(installed))
 
 
 def test_the_first_archive_still_opens_and_reads(tmp_path):

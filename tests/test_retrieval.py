@@ -11,8 +11,7 @@ import pytest
 from bmsdb.archive import Archive
 from bmsdb.errors import ParameterError, StoreError
 from bmsdb.index import PoseIndex, split_id
-from bmsdb.retrieval import (clips_with_motif, index_folder, index_status, like_query,
-                             motif_query, phrase_query, rebuild_index)
+from bmsdb.retrieval import clips_with_motif, like_query, motif_query, phrase_query
 from bmsdb.store.models import Descriptor, MotifLabel, Segment
 from conftest import FIXTURES
 from test_archive_support import BMSDB, SHEET, db_url, pg_url  # noqa: F401
@@ -54,10 +53,10 @@ def test_ingest_stores_motifs_and_builds_the_index(archive):
     hits = motif_query(archive, "anti_phase")
     assert [h["score"] for h in hits] == sorted((h["score"] for h in hits), reverse=True)
     assert all(0 < h["score"] <= 1 for h in hits)
-    status = index_status(archive)
+    status = archive.index_status()
     assert status["exists"] and not status["stale"] and status["clips"] == 4
     # faiss ids are catalogue ids
-    pose = PoseIndex.open(index_folder(archive))
+    pose = PoseIndex.open(archive.index_folder)
     import faiss
     ids = faiss.vector_to_array(pose.index.id_map) if hasattr(pose.index, "id_map") else None
     assert set(np.unique(split_id(ids)[0])) == set(clips)
@@ -86,9 +85,9 @@ def test_like_query(archive):
 
 
 def test_index_life_cycle(archive):
-    before = index_status(archive)
+    before = archive.index_status()
     archive.remove("09_06")
-    after = index_status(archive)
+    after = archive.index_status()
     assert not after["stale"] and after["clips"] == 3 and after["ntotal"] < before["ntotal"]
     assert not clips_with_motif(archive, "anti_phase") or \
         all(w["clip"] != "09_06" for w in clips_with_motif(archive, "anti_phase"))
@@ -98,7 +97,7 @@ def test_index_life_cycle(archive):
         from bmsdb.store.models import Clip
         s.execute(delete(Clip).where(Clip.name == "60_10"))
         s.commit()
-    stale = index_status(archive)
+    stale = archive.index_status()
     assert stale["stale"] and "3" in stale["reason"] and "2" in stale["reason"]
     with pytest.raises(StoreError, match="out of date"):
         phrase_query(archive, "07_01", 20, 85)
@@ -110,9 +109,9 @@ def test_index_life_cycle(archive):
     kinds = {p.kind: p for p in repaired.problems}
     assert kinds["orphan-file"].repaired and kinds["missing-motifs"].repaired
     assert kinds["stale-index"].repaired and repaired.ok
-    assert not index_status(archive)["stale"] and index_status(archive)["clips"] == 3
+    assert not archive.index_status()["stale"] and archive.index_status()["clips"] == 3
     assert archive.check().ok
-    fresh = rebuild_index(archive)
+    fresh = archive.rebuild_index()
     assert fresh["clips"] == 3 and not fresh["stale"]
 
 

@@ -355,11 +355,9 @@ def test_bad_parameters_raise_clear_errors(walk, walk_short):
 
 def test_two_clips_with_different_joint_sets_are_refused(walk_short, dance):
     """A skeleton whose ltoes does not rotate resolves 'all' to other joints."""
-    import dataclasses
-
     skel = dance.skeleton
-    bones = tuple(dataclasses.replace(b, dof=()) if b.name == "ltoes" else b for b in skel.bones)
-    other = bmsdb.Clip("stiff-toes", dataclasses.replace(skel, bones=bones),
+    channels = tuple(() if n == "ltoes" else c for n, c in zip(skel.names, skel.channels))
+    other = bmsdb.Clip("stiff-toes", skel.replace(channels=channels),
                        dance.slice(0, 50).motion, dance.fps)
     with pytest.raises(ParameterError, match="different joint sets.*ltoes"):
         sp.clip_spectra(walk_short, other, joints="all")

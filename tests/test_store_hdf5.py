@@ -18,7 +18,7 @@ def walk_file(tmp_path, fixtures_dir):
     clip = bmsdb.read_clip(fixtures_dir / "07_01.amc", meta=SHEET)
     asf_text = (fixtures_dir / "07.asf").read_text()
     path = tmp_path / "07_01.h5"
-    write_clip_file(path, clip, asf_text=asf_text, content_sha256="0" * 64)
+    write_clip_file(path, clip, skeleton_text=asf_text, content_sha256="0" * 64)
     return path, clip
 
 
@@ -51,8 +51,8 @@ def test_layout_versions_chunks_and_compression(walk_file):
         assert h5["translation"].attrs["unit"] == "m"
         assert h5["quaternions"].attrs["components"] == "w x y z"
         assert h5["motion"].attrs["angle_unit"] == "deg"
-        assert h5["skeleton"].attrs["length_unit"] == 0.45
-        assert h5["skeleton/asf_text"].asstr()[()] == (FIXTURES / "07.asf").read_text()
+        assert h5["skeleton"].attrs["metres_per_unit"] == pytest.approx(0.0254 / 0.45)
+        assert h5["skeleton/text"].asstr()[()] == (FIXTURES / "07.asf").read_text()
         assert h5.attrs["fps"] == 120.0
 
 
@@ -60,7 +60,7 @@ def test_layout_versions_chunks_and_compression(walk_file):
 def test_smaller_quaternion_storage_still_loads_exact_clips(tmp_path, fixtures_dir, storage):
     clip = bmsdb.read_clip(fixtures_dir / "09_06.amc")
     path = tmp_path / "c.h5"
-    write_clip_file(path, clip, asf_text=(fixtures_dir / "09.asf").read_text(),
+    write_clip_file(path, clip, skeleton_text=(fixtures_dir / "09.asf").read_text(),
                     content_sha256="0" * 64, quaternions=storage)
     with ClipFile(path) as f:
         stored = f.read_quaternions()

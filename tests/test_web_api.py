@@ -23,8 +23,7 @@ from PIL import Image
 from bmsdb.archive import Archive
 from bmsdb.motifs import MOTIFS, analyse_clip
 from bmsdb.picture import clip_picture
-from bmsdb.retrieval import (clip_motifs, clips_with_motif, index_folder, phrase_query,
-                             rebuild_index)
+from bmsdb.retrieval import clip_motifs, clips_with_motif, phrase_query
 from bmsdb.spectra import anti_similarity, clip_states, equivalent_angle, similarity
 from bmsdb.web import allowed_hosts_for, open_app
 from bmsdb.web.app import STATIC, create_app
@@ -46,7 +45,7 @@ def store(tmp_path_factory) -> Path:
     with Archive.init(root) as archive:
         report = archive.ingest([FIXTURES], meta=SHEET)
         assert report.ok, report.to_dict()
-        rebuild_index(archive)
+        archive.rebuild_index()
     return root
 
 
@@ -373,7 +372,7 @@ def test_loopback_server_refuses_other_host_names(store):
 def test_an_archive_without_index_says_how_to_make_one(tmp_path):
     with Archive.init(tmp_path / "a") as archive:
         archive.ingest([FIXTURES / "09_06.amc"], meta=SHEET)
-        shutil.rmtree(index_folder(archive))  # the index is a cache: gone, say so
+        shutil.rmtree(archive.index_folder)  # the index is a cache: gone, say so
     with TestClient(open_app(tmp_path / "a", warm=False)) as c:
         body = assert_refused(c, "/api/query/phrase?clip=09_06&start=0&end=60", 503)
         assert "index rebuild" in body["message"]

@@ -15,7 +15,6 @@ from pathlib import Path
 import pytest
 
 from bmsdb.archive import Archive
-from bmsdb.retrieval import rebuild_index
 from bmsdb.web import open_app
 from bmsdb.web.testing import background_server, chromium_missing, headless_chromium
 from conftest import FIXTURES, ROOT
@@ -31,7 +30,7 @@ def site(tmp_path_factory):
     store = tmp_path_factory.mktemp("browser") / "archive"
     with Archive.init(store) as archive:
         assert archive.ingest([FIXTURES], meta=FIXTURES / "cmu-mocap-index.tsv").ok
-        rebuild_index(archive)
+        archive.rebuild_index()
     with background_server(open_app(store, warm=True)) as url:
         yield url
 

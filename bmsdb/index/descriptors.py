@@ -8,11 +8,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatVersionError, StoreError
+from ..errors import StoreError
+from ..versions import check_version, current
 from .pose import write_index
 
 FORMAT = "bmsdb-descriptor-index"
-FORMAT_VERSION = 1
+FORMAT_VERSION = current("bmsdb-descriptors")
 
 
 class DescriptorIndex:
@@ -91,9 +92,7 @@ class DescriptorIndex:
         except (OSError, ValueError) as exc:
             raise StoreError(f"unreadable descriptor index metadata: {exc}",
                              file=str(meta_path)) from None
-        if int(meta.get("format_version", 0)) > FORMAT_VERSION:
-            raise FormatVersionError(f"descriptor index format {meta['format_version']} is newer "
-                                     f"than this bmsdb reads ({FORMAT_VERSION})", file=str(meta_path))
+        check_version("bmsdb-descriptors", meta.get("format_version"), str(meta_path))
         if int(meta.get("dim", dim)) != dim:
             return cls(folder, kind, dim)  # descriptors changed shape: start again
         try:

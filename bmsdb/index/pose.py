@@ -24,14 +24,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FormatVersionError, ParameterError, StoreError
-from ..motifs import analysis_frames  # noqa: F401  (one definition of the time base)
+from ..errors import ParameterError, StoreError
+from ..versions import check_version, current
+from ..poses import ANALYSIS_FPS, INDEX_JOINTS, INDEX_ROOT  # noqa: F401  (one time base)
 
 FORMAT = "bmsdb-pose-index"
-FORMAT_VERSION = 1
-ANALYSIS_FPS = 30.0
-INDEX_JOINTS = "paper"
-INDEX_ROOT = "heading-free"
+FORMAT_VERSION = current(FORMAT)
 FRAME_BITS = 24
 #: Up to this many frames the exact flat index is fast enough for any query.
 FLAT_LIMIT = 200_000
@@ -236,11 +234,7 @@ class PoseIndex:
             raise StoreError(f"unreadable pose index metadata: {exc}", file=str(meta_path)) from None
         if meta.get("format") != FORMAT:
             raise StoreError("not a bmsdb pose index", file=str(meta_path))
-        if int(meta.get("format_version", 0)) > FORMAT_VERSION:
-            raise FormatVersionError(
-                f"pose index format version {meta['format_version']} is newer than this "
-                f"bmsdb reads ({FORMAT_VERSION}); upgrade bmsdb or rebuild the index",
-                file=str(meta_path))
+        check_version(FORMAT, meta.get("format_version"), str(meta_path))
         try:
             index = faiss.read_index(str(folder / "pose.faiss"))
             states = np.load(folder / "pose-states.npy")

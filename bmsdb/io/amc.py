@@ -14,47 +14,16 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import AmcError
+from ..kinematics import channel_layout
+from ..motion import Motion
 from ..skeleton import Skeleton
 from ._text import decode_text, first_control_byte, read_bytes
 
 _HEADER_FLAGS = {":fully-specified", ":degrees", ":radians"}
-
-
-def channel_layout(skeleton: Skeleton) -> tuple[tuple[str, tuple[str, ...]], ...]:
-    """The AMC channels of a skeleton: (bone, dofs) for every bone with dofs,
-    in skeleton order, root first."""
-    return tuple((name, skeleton.dof_of(name)) for name in skeleton.names
-                 if skeleton.dof_of(name))
-
-
-@dataclass
-class Motion:
-    """AMC values. values: (N, C) float64, columns in ``layout`` order;
-    ``angle_unit`` is "deg" or "rad" as the file said; ``first_frame`` is the
-    number of the first frame; ``asf_path`` is the header's ``#!OML:ASF`` path."""
-
-    values: np.ndarray
-    layout: tuple
-    angle_unit: str = "deg"
-    first_frame: int = 1
-    asf_path: str | None = None
-    comments: list[str] = field(default_factory=list)
-
-    @property
-    def frames(self) -> int:
-        return self.values.shape[0]
-
-    def columns(self) -> dict[str, slice]:
-        out, col = {}, 0
-        for name, dofs in self.layout:
-            out[name] = slice(col, col + len(dofs))
-            col += len(dofs)
-        return out
 
 
 def read_amc(path, skeleton: Skeleton) -> Motion:
@@ -77,8 +46,11 @@ def parse_amc(data: bytes | str, skeleton: Skeleton, path: str = "<amc>") -> Mot
         text = decode_text(data[body_offset:], path, "AMC", AmcError)
         motion = _plain_body(text, body_line, layout, skeleton, path)
     values, first = motion
+    extras = {"comments": header["comments"]}
+    if header["asf"]:
+        extras["asf_header"] = header["asf"]
     return Motion(values=values, layout=layout, angle_unit=header["angle"],
-                  first_frame=first, asf_path=header["asf"], comments=header["comments"])
+                  first_frame=first, extras=extras)
 
 
 def _parse_header(data: bytes, path: str):

@@ -1,20 +1,135 @@
-"""Acclaim ASF skeleton reader (text in, :class:`~bmsdb.skeleton.Skeleton` out)."""
+"""Acclaim ASF skeleton reader: text in, the ASF's own description
+(:class:`AsfSkeleton`) and the source-neutral :class:`~bmsdb.skeleton.Skeleton` out."""
 from __future__ import annotations
 
 import math
 import os
+from dataclasses import dataclass, field
+from functools import cached_property
 
-from ..errors import AsfError
-from ..skeleton import ROTATION_DOFS, TRANSLATION_DOFS, Bone, Skeleton
+import numpy as np
+
+from ..errors import AsfError, SkeletonError
+from ..rotations import euler_to_matrix
+from ..skeleton import ROTATION_DOFS, TRANSLATION_DOFS, Skeleton
 from ._text import decode_text, parse_float, read_bytes
+
+INCH_M = 0.0254
 
 _ROOT_CHANNELS = {"tx", "ty", "tz", "rx", "ry", "rz"}
 #: No real skeleton has more; a cap keeps junk from taking time out of proportion.
 MAX_BONES = 10_000
 
+#: CMU's Acclaim bone names for the roles (the ASF format's own naming, used by
+#: every CMU skeleton): the fact an ASF reader knows, so the model need not.
+ACCLAIM_ROLES = {
+    "root": "root", "spine": "lowerback", "spine_upper": "upperback", "chest": "thorax",
+    "neck": "lowerneck", "neck_upper": "upperneck", "head": "head",
+    **{f"{side}_{role}": f"{side[0]}{bone}" for side in ("left", "right") for role, bone in (
+        ("clavicle", "clavicle"), ("shoulder", "humerus"), ("elbow", "radius"),
+        ("wrist", "wrist"), ("hand", "hand"), ("fingers", "fingers"), ("thumb", "thumb"),
+        ("hip", "femur"), ("knee", "tibia"), ("ankle", "foot"), ("toes", "toes"))},
+}
+
+
+@dataclass(frozen=True)
+class Bone:
+    """One ASF bone, in the file's own units (length in ASF units, angles in degrees)."""
+
+    name: str
+    id: int | None
+    direction: tuple[float, float, float]
+    length: float
+    axis: tuple[float, float, float]
+    axis_order: str
+    dof: tuple[str, ...] = ()
+    limits: tuple[tuple[float, float], ...] = ()
+
+
+@dataclass(frozen=True)
+class AsfSkeleton:
+    """What an ASF file says, as it says it: bones (excluding the root) with
+    their parents, units and root settings. Angles are stored in degrees whatever
+    the ASF said; ``length_unit`` is the ASF ``:units length``. The model uses
+    :meth:`to_skeleton`; this stays as the source, for writing and checks."""
+
+    name: str
+    bones: tuple[Bone, ...]
+    parent_of: dict = field(hash=False)
+    length_unit: float = 1.0
+    mass_unit: float = 1.0
+    angle_unit: str = "deg"
+    version: str = "1.10"
+    root_order: tuple[str, ...] = ("tx", "ty", "tz", "rx", "ry", "rz")
+    root_axis: str = "xyz"
+    root_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    root_orientation: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    documentation: str = ""
+
+    @cached_property
+    def names(self) -> tuple[str, ...]:
+        children: dict[str, list[str]] = {}
+        for bone in self.bones:
+            children.setdefault(self.parent_of[bone.name], []).append(bone.name)
+        order, stack = [], ["root"]
+        while stack:
+            name = stack.pop()
+            order.append(name)
+            stack.extend(reversed(children.get(name, [])))
+        return tuple(order)
+
+    @cached_property
+    def _by_name(self) -> dict[str, Bone]:
+        return {b.name: b for b in self.bones}
+
+    def bone(self, name: str) -> Bone:
+        try:
+            return self._by_name[name]
+        except KeyError:
+            raise SkeletonError(f"the skeleton has no bone {name!r}") from None
+
+    @property
+    def metres_per_unit(self) -> float:
+        """ASF ``length 0.45`` means one unit is 1/0.45 inch (CMU convention)."""
+        return INCH_M / self.length_unit
+
+    def to_skeleton(self) -> Skeleton:
+        """The source-neutral skeleton: bones as joints whose own rotation moves
+        their own segment (``offset_frame="own"``), offsets ``length·direction``
+        in metres, channel frames from ``axis``, rotations composed as the dofs
+        are listed (``rx ry rz`` → ``Rz·Ry·Rx``), twins by CMU's l/r names,
+        roles from :data:`ACCLAIM_ROLES`, the world's sagittal reflection on every
+        joint."""
+        names = self.names
+        index = {n: k for k, n in enumerate(names)}
+        offsets = np.zeros((len(names), 3))
+        axes = np.empty((len(names), 3, 3))
+        axes[0] = euler_to_matrix(np.radians(self.root_orientation), self.root_axis)
+        channels = [self.root_order]
+        for k, name in enumerate(names[1:], start=1):
+            b = self._by_name[name]
+            offsets[k] = np.asarray(b.direction) * b.length * self.metres_per_unit
+            axes[k] = euler_to_matrix(np.radians(b.axis), b.axis_order)
+            channels.append(b.dof)
+        orders = tuple("".join(c[1] for c in reversed(ch) if c in ROTATION_DOFS) for ch in channels)
+        twins = np.arange(len(names))
+        for k, name in enumerate(names):
+            if len(name) > 1 and name[0] in "lr":
+                other = ("r" if name[0] == "l" else "l") + name[1:]
+                twins[k] = index.get(other, k)
+        return Skeleton(
+            name=self.name, names=names,
+            parents=[-1] + [index[self.parent_of[n]] for n in names[1:]],
+            offsets=offsets, channels=tuple(channels), rotation_orders=orders, axes=axes,
+            offset_frame="own", twins=twins,
+            roles={r: b for r, b in ACCLAIM_ROLES.items() if b in index},
+            metres_per_unit=self.metres_per_unit, unit=f"1/{self.length_unit:g} inch",
+            up="y", rig="acclaim", source_format="asf", source=self)
+
 
 def read_asf(path) -> Skeleton:
-    """Read an ASF file. Raises :class:`AsfError` naming the file and line."""
+    """Read an ASF file into the neutral skeleton (its ASF description is
+    ``skeleton.source``). Raises :class:`AsfError` naming the file and line."""
     path = os.fspath(path)
     text = decode_text(read_bytes(path, "ASF", AsfError), path, "ASF", AsfError)
     name = os.path.splitext(os.path.basename(path))[0]
@@ -22,7 +137,12 @@ def read_asf(path) -> Skeleton:
 
 
 def parse_asf(text: str, path: str = "<asf>", name: str = "skeleton") -> Skeleton:
-    """Parse ASF text. ``path`` is only used in error messages."""
+    """Parse ASF text into the neutral skeleton. ``path`` is only used in error messages."""
+    return parse_asf_description(text, path, name).to_skeleton()
+
+
+def parse_asf_description(text: str, path: str = "<asf>", name: str = "skeleton") -> AsfSkeleton:
+    """Parse ASF text into what the file says (:class:`AsfSkeleton`)."""
     return _AsfParser(text, path, name).parse()
 
 
@@ -45,7 +165,7 @@ class _AsfParser:
         return tuple(self.number(t, line, what) for t in tokens)
 
     # Sections are ':keyword' lines; their bodies are the lines up to the next one.
-    def parse(self) -> Skeleton:
+    def parse(self) -> AsfSkeleton:
         info = {"units": {}, "root": None, "bones": None, "hierarchy": None,
                 "version": "1.10", "name": self.name, "doc": []}
         current = None
@@ -100,7 +220,7 @@ class _AsfParser:
         if angle == "rad":  # keep degrees inside; the skeleton says which it read
             bones = [_bone_in_degrees(b) for b in bones]
             root["orientation"] = tuple(math.degrees(a) for a in root["orientation"])
-        return Skeleton(
+        return AsfSkeleton(
             name=info["name"] if info["name"] != "VICON" else self.name,
             bones=tuple(bones), parent_of=parent_of,
             length_unit=units.get("length", 1.0), mass_unit=units.get("mass", 1.0),

@@ -34,6 +34,7 @@ WHERE_COLUMNS = {
     "fps": (Clip.fps, float), "frames": (Clip.frames, int),
     "duration": (Clip.duration, float), "source": (Clip.source_path, str),
     "subject": (Subject.name, str), "skeleton": (Skeleton.name, str),
+    "format": (Clip.format, str), "rig": (Skeleton.rig, str),
 }
 
 
@@ -178,14 +179,14 @@ class Catalogue:
             return {h: n for h, n in s.execute(select(Clip.content_sha256, Clip.name))}
 
     @staticmethod
-    def skeleton_for(session: Session, name: str, asf_text: str, sha256: str,
-                     bone_names) -> Skeleton:
-        """The skeleton row for this ASF text, added when new."""
+    def skeleton_for(session: Session, name: str, text: str, sha256: str,
+                     bone_names, format: str = "asf", rig: str = "") -> Skeleton:
+        """The skeleton row for this source text, added when new."""
         row = session.scalars(select(Skeleton).where(Skeleton.content_sha256 == sha256)
                               ).one_or_none()
         if row is None:
-            row = Skeleton(name=name, content_sha256=sha256, asf_text=asf_text,
-                           bone_names=list(bone_names))
+            row = Skeleton(name=name, content_sha256=sha256, source_text=text,
+                           bone_names=list(bone_names), format=format, rig=rig)
             session.add(row)
             session.flush()
         return row
@@ -205,14 +206,15 @@ class Catalogue:
 
     def add_clip(self, session: Session, *, name: str, content_sha256: str,
                  payload_sha256: str, fps: float, frames: int, source: str | None,
-                 h5_path: str, metadata: dict, skeleton: Skeleton) -> Clip:
+                 h5_path: str, metadata: dict, skeleton: Skeleton,
+                 format: str = "amc") -> Clip:
         """Add a clip row (and its subject, when new); the caller commits."""
         subject = self.subject_for(session, *subject_of(name, metadata))
         row = Clip(name=name, content_sha256=content_sha256, payload_sha256=payload_sha256,
                    fps=float(fps), frames=int(frames), duration=frames / fps,
                    source_path=source, h5_path=h5_path, subject=subject,
                    skeleton_id=skeleton.id, extra=dict(metadata),
-                   ingested_at=datetime.now(timezone.utc))
+                   ingested_at=datetime.now(timezone.utc), format=format)
         session.add(row)
         session.flush()
         return row

@@ -143,13 +143,16 @@ def _repair_orphan(folder, catalogue: Catalogue, relpath, path, names, problem) 
                 raise _Quarantine(f"its name {name!r} is taken or does not match the file name")
             with catalogue.session() as s:
                 if catalogue.clips_by_content(s, f.content_sha256):
-                    raise _Quarantine("the same AMC content is already archived")
-                skeleton = catalogue.skeleton_for(s, f.skeleton_name, f.asf_text,
-                                                  f.asf_sha256, f.bone_names)
+                    raise _Quarantine("the same source content is already archived")
+                skeleton = catalogue.skeleton_for(s, f.skeleton_name, f.skeleton_text,
+                                                  f.skeleton_sha256, f.joint_names,
+                                                  f.skeleton_format,
+                                                  f.read_options.get("rig_name", ""))
                 catalogue.add_clip(s, name=name, content_sha256=f.content_sha256,
                                    payload_sha256=f.recorded_payload_sha256, fps=f.fps,
                                    frames=f.frames, source=f.source, h5_path=relpath,
-                                   metadata=f.metadata, skeleton=skeleton)
+                                   metadata=f.metadata, skeleton=skeleton,
+                                   format=f.source_format)
                 s.commit()
         names.add(name)
         problem.action = "adopted: catalogue row added from the file"

@@ -26,12 +26,13 @@ from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
 
-from ..errors import FormatVersionError, NotFoundError, ParameterError, StoreError
+from ..errors import NotFoundError, ParameterError, StoreError
+from ..versions import check_version, current
 from .hdf5 import QUATERNION_STORAGE, fsync_dir
 
 CONFIG_NAME = "archive.json"
 ARCHIVE_FORMAT = "bmsdb-archive"
-ARCHIVE_FORMAT_VERSION = 1
+ARCHIVE_FORMAT_VERSION = current(ARCHIVE_FORMAT)
 SQLITE_NAME = "catalogue.sqlite"
 CLIP_SUFFIX = ".h5"
 TEMP_SUFFIX = ".part"
@@ -100,11 +101,7 @@ class ArchiveFolder:
             raise StoreError(f"cannot read the archive settings: {exc}", file=path) from None
         if not isinstance(config, dict) or config.get("format") != ARCHIVE_FORMAT:
             raise StoreError("not a bmsdb archive settings file", file=path)
-        version = config.get("format_version")
-        if not isinstance(version, int) or version > ARCHIVE_FORMAT_VERSION:
-            raise FormatVersionError(
-                f"archive format_version {version!r}; this bmsdb opens archives up to "
-                f"version {ARCHIVE_FORMAT_VERSION}: upgrade bmsdb", file=path)
+        check_version(ARCHIVE_FORMAT, config.get("format_version"), path)
         return cls(root, config)
 
     # ---- settings --------------------------------------------------------------
@@ -191,6 +188,11 @@ class ArchiveFolder:
         with _flock(self.locks_dir / "write", exclusive=True, wait=False, what=what,
                     root=self.root):
             yield
+
+    def writable(self) -> bool:
+        """Whether this process may change the archive folder."""
+        return os.access(self.root, os.W_OK) and os.access(self.locks_dir, os.W_OK) \
+            if self.locks_dir.exists() else os.access(self.root, os.W_OK)
 
     def writer_active(self) -> bool:
         """Whether another process holds the write lock right now (probed through

@@ -1,23 +1,31 @@
 """One HDF5 file per clip: the file format, its writer and its reader.
 
-Layout, ``format_version`` 1 (every group carries its own ``format_version``)::
+Layout, ``format_version`` 2 (every group carries its own ``format_version``)::
 
     /              attrs  format="bmsdb-clip", format_version, name, fps, frames,
-                          content_sha256 (of the AMC bytes), payload_sha256 (of the
-                          arrays and header below), source, metadata (JSON), created_by
+                          source_format ("amc" | "bvh"), content_sha256 (of the motion
+                          file's bytes), payload_sha256 (of the arrays and header
+                          below), source, metadata (JSON), created_by
     /motion        attrs  format_version, encoding ("decimal" | "float64"), layout
-                          (JSON [[bone, [dofs]], ...]), angle_unit ("deg" | "rad"),
-                          translation_unit, first_frame, asf_header, comments (JSON)
+                          (JSON [[joint, [channels]], ...]), angle_unit ("deg" | "rad"),
+                          translation_unit, first_frame, extras (JSON: what the
+                          format's writer needs, e.g. an AMC's header comments)
         mantissa (N, C) int, exponent (N, C) int8,         value = mantissa * 10**exponent
         exception_index (K,) int64, exception_value (K,)   flat positions kept as float64
         values (N, C) float64                              instead, when encoding="float64"
     /quaternions   (N, B, 4) w x y z, bone order of /skeleton/bone_names (absent
                    when the archive stores none: they follow from /motion exactly)
     /translation   (N, 3) float64, attrs unit="m"
-    /skeleton      attrs  format_version, name, asf_sha256, length_unit (ASF
-                          ":units length": one unit is 1/length_unit inch)
-        asf_text   the ASF file's text, so the skeleton is rebuilt exactly
-        bone_names (B,) strings
+    /skeleton      attrs  format_version, name, format ("asf" | "bvh"), text_sha256,
+                          options (JSON: how the reader was told to read it: unit, up, rig),
+                          unit (the source's length unit), metres_per_unit, up, rig
+        text       the skeleton's source text (the ASF file; the BVH HIERARCHY), so
+                   the skeleton is rebuilt exactly by the format's reader
+        joint_names (J,) strings
+
+Version 1 (bmsdb 0.1, AMC only) is still read: its /skeleton has ``asf_text``,
+``asf_sha256``, ``bone_names`` and ``length_unit``, its /motion ``asf_header``
+and ``comments`` attributes.
     /derived       attrs  format_version
         /<kind>/<key>   attrs format_version, kind, params (JSON); the arrays
 
@@ -38,15 +46,18 @@ import h5py
 import numpy as np
 
 from ..clip import Clip
-from ..errors import FormatVersionError, IntegrityError, ParameterError, StoreError
-from ..io.amc import Motion
-from ..io.asf import parse_asf
+from ..errors import IntegrityError, ParameterError, StoreError
+from ..io.formats import format_named
+from ..motion import Motion
 from ..plain import to_plain
 from ..skeleton import Skeleton
+from ..versions import check_version, current
 from .encoding import decode_decimal, encode_decimal
 
 FORMAT = "bmsdb-clip"
-FORMAT_VERSION = 1
+FORMAT_VERSION = current(FORMAT)
+#: the motion format each skeleton format goes with
+_MOTION_FORMAT = {"asf": "amc", "bvh": "bvh"}
 QUATERNION_STORAGE = ("float64", "float32", "none")
 #: Chunks of about this many bytes: big enough for gzip, small enough to read a slice.
 CHUNK_BYTES = 512 * 1024
@@ -60,23 +71,29 @@ def sha256_text(text: str) -> str:
 
 
 # ---- writing -----------------------------------------------------------------
-def write_clip_file(path, clip: Clip, *, asf_text: str, content_sha256: str,
-                    quaternions: str = "float64", created_by: str = "") -> str:
+def write_clip_file(path, clip: Clip, *, skeleton_text: str, content_sha256: str,
+                    quaternions: str = "float64", created_by: str = "",
+                    skeleton_format: str | None = None, options: dict | None = None) -> str:
     """Write ``clip`` to a new file at ``path`` (a temporary name: the caller
-    publishes it) and fsync it. Returns the payload hash."""
+    publishes it) and fsync it. ``skeleton_text`` is what the format's reader
+    rebuilds the skeleton from (with ``options``). Returns the payload hash."""
+    skeleton_format = skeleton_format or clip.skeleton.source_format or "asf"
+    options = dict(options or {})
     if quaternions not in QUATERNION_STORAGE:
         raise ParameterError(f"quaternion storage must be one of {', '.join(QUATERNION_STORAGE)}")
     path = os.fspath(path)
     motion = clip.motion
     quats = None if quaternions == "none" else clip.quaternions.astype(quaternions)
     translation = np.ascontiguousarray(clip.translation, dtype=np.float64)
-    header = _payload_header(clip.fps, motion, clip.metadata, clip.skeleton.names,
-                             sha256_text(asf_text), quaternions)
-    payload = payload_sha256(header, motion.values, quats, translation, asf_text)
+    header = _payload_header(FORMAT_VERSION, clip.fps, motion, clip.metadata,
+                             clip.skeleton.names, sha256_text(skeleton_text), quaternions,
+                             skeleton_format, options)
+    payload = payload_sha256(header, motion.values, quats, translation, skeleton_text)
     try:
         with _in_memory_file() as h5:
             h5.attrs.update({"format": FORMAT, "format_version": FORMAT_VERSION,
                              "name": clip.name, "fps": clip.fps, "frames": motion.frames,
+                             "source_format": _MOTION_FORMAT.get(skeleton_format, skeleton_format),
                              "content_sha256": content_sha256, "payload_sha256": payload,
                              "source": clip.source or "",
                              "metadata": _json(clip.metadata), "created_by": created_by})
@@ -85,7 +102,8 @@ def write_clip_file(path, clip: Clip, *, asf_text: str, content_sha256: str,
                 _dataset(h5, "quaternions", quats).attrs.update(
                     {"components": "w x y z", "frame": "parent-relative, w >= 0"})
             _dataset(h5, "translation", translation).attrs["unit"] = "m"
-            _write_skeleton(h5.create_group("skeleton"), clip.skeleton, asf_text)
+            _write_skeleton(h5.create_group("skeleton"), clip.skeleton, skeleton_text,
+                            skeleton_format, options)
             h5.create_group("derived").attrs["format_version"] = FORMAT_VERSION
             image = _file_image(h5)
         write_file_bytes(path, image)
@@ -121,9 +139,8 @@ def _write_motion(group: h5py.Group, motion: Motion) -> None:
         "format_version": FORMAT_VERSION,
         "encoding": "decimal" if encoded is not None else "float64",
         "layout": _json([[bone, list(dofs)] for bone, dofs in motion.layout]),
-        "angle_unit": motion.angle_unit, "translation_unit": "ASF length units",
-        "first_frame": motion.first_frame,
-        "asf_header": motion.asf_path or "", "comments": _json(list(motion.comments))})
+        "angle_unit": motion.angle_unit, "translation_unit": "source length units",
+        "first_frame": motion.first_frame, "extras": _json(motion.extras)})
     if encoded is None:
         _dataset(group, "values", motion.values)
         return
@@ -133,12 +150,15 @@ def _write_motion(group: h5py.Group, motion: Motion) -> None:
     group.create_dataset("exception_value", data=encoded.exception_value)
 
 
-def _write_skeleton(group: h5py.Group, skeleton: Skeleton, asf_text: str) -> None:
+def _write_skeleton(group: h5py.Group, skeleton: Skeleton, text: str, skeleton_format: str,
+                    options: dict) -> None:
     group.attrs.update({"format_version": FORMAT_VERSION, "name": skeleton.name,
-                        "asf_sha256": sha256_text(asf_text),
-                        "length_unit": skeleton.length_unit})
-    group.create_dataset("asf_text", data=asf_text, dtype=h5py.string_dtype())
-    group.create_dataset("bone_names", data=list(skeleton.names), dtype=h5py.string_dtype())
+                        "format": skeleton_format, "text_sha256": sha256_text(text),
+                        "options": _json(options), "unit": skeleton.unit,
+                        "metres_per_unit": skeleton.metres_per_unit, "up": skeleton.up,
+                        "rig": skeleton.rig})
+    group.create_dataset("text", data=text, dtype=h5py.string_dtype())
+    group.create_dataset("joint_names", data=list(skeleton.names), dtype=h5py.string_dtype())
 
 
 def _dataset(group: h5py.Group, name: str, data: np.ndarray) -> h5py.Dataset:
@@ -167,12 +187,17 @@ def publish(temp_path, final_path) -> None:
 
 
 # ---- the payload hash --------------------------------------------------------
-def _payload_header(fps, motion: Motion, metadata, bone_names, asf_sha256, quaternions) -> dict:
-    return {"fps": float(fps), "frames": int(motion.frames), "angle_unit": motion.angle_unit,
-            "first_frame": int(motion.first_frame),
-            "layout": [[bone, list(dofs)] for bone, dofs in motion.layout],
-            "metadata": dict(metadata), "bone_names": list(bone_names),
-            "asf_sha256": asf_sha256, "quaternions": quaternions}
+def _payload_header(version: int, fps, motion: Motion, metadata, joint_names, text_sha256,
+                    quaternions, skeleton_format: str = "asf", options=None) -> dict:
+    header = {"fps": float(fps), "frames": int(motion.frames), "angle_unit": motion.angle_unit,
+              "first_frame": int(motion.first_frame),
+              "layout": [[bone, list(dofs)] for bone, dofs in motion.layout],
+              "metadata": dict(metadata), "bone_names": list(joint_names),
+              "asf_sha256": text_sha256, "quaternions": quaternions}
+    if version >= 2:  # what version 1 could not say: the format, its options, extras
+        header.update({"skeleton_format": skeleton_format, "options": dict(options or {}),
+                       "extras": dict(motion.extras)})
+    return header
 
 
 def payload_sha256(header: dict, values: np.ndarray, quaternions: np.ndarray | None,
@@ -220,7 +245,8 @@ class ClipFile:
         try:
             if self._h5.attrs.get("format") != FORMAT:
                 raise StoreError("not a bmsdb clip file", file=self.path)
-            for group in (self._h5, self._group("motion"), self._group("skeleton"),
+            self.version = check_format_version(self._h5, self.path)
+            for group in (self._group("motion"), self._group("skeleton"),
                           self._group("derived")):
                 check_format_version(group, self.path)
         except BaseException as exc:
@@ -300,10 +326,14 @@ class ClipFile:
                 raise StoreError(f"unknown motion encoding {encoding!r}", file=self.path)
         except (KeyError, OSError) as exc:
             raise StoreError(f"cannot read /motion: {exc}", file=self.path) from None
+        if "extras" in a:
+            extras = json.loads(a["extras"])
+        else:  # version 1 kept an AMC's header in attributes of its own
+            extras = {"comments": json.loads(a.get("comments", "[]"))}
+            if str(a.get("asf_header", "")):
+                extras["asf_header"] = str(a["asf_header"])
         return Motion(values=values, layout=layout, angle_unit=str(a["angle_unit"]),
-                      first_frame=int(a["first_frame"]),
-                      asf_path=str(a.get("asf_header", "")) or None,
-                      comments=json.loads(a.get("comments", "[]")))
+                      first_frame=int(a["first_frame"]), extras=extras)
 
     def read_quaternions(self) -> np.ndarray | None:
         q = self._h5.get("quaternions")
@@ -319,31 +349,52 @@ class ClipFile:
             raise StoreError(f"cannot read {dataset.name}: {exc}", file=self.path) from None
 
     @property
-    def asf_text(self) -> str:
-        return self._group("skeleton")["asf_text"].asstr()[()]
+    def skeleton_text(self) -> str:
+        g = self._group("skeleton")
+        return g["text" if "text" in g else "asf_text"].asstr()[()]
 
     @property
-    def asf_sha256(self) -> str:
-        return str(self._group("skeleton").attrs["asf_sha256"])
+    def skeleton_sha256(self) -> str:
+        a = self._group("skeleton").attrs
+        return str(a["text_sha256"] if "text_sha256" in a else a["asf_sha256"])
+
+    @property
+    def skeleton_format(self) -> str:
+        return str(self._group("skeleton").attrs.get("format", "asf"))
+
+    @property
+    def source_format(self) -> str:
+        return str(self._h5.attrs.get("source_format", "amc"))
+
+    @property
+    def read_options(self) -> dict:
+        return json.loads(self._group("skeleton").attrs.get("options", "{}"))
 
     @property
     def skeleton_name(self) -> str:
         return str(self._group("skeleton").attrs["name"])
 
     @property
-    def bone_names(self) -> tuple[str, ...]:
-        return tuple(self._group("skeleton")["bone_names"].asstr()[()])
+    def joint_names(self) -> tuple[str, ...]:
+        g = self._group("skeleton")
+        return tuple(g["joint_names" if "joint_names" in g else "bone_names"].asstr()[()])
+
+    bone_names = joint_names
 
     def read_skeleton(self) -> Skeleton:
-        return parse_asf(self.asf_text, path=f"{self.path}:/skeleton/asf_text",
-                         name=self.skeleton_name)
+        """The skeleton, rebuilt from its stored text by its format's own reader."""
+        fmt = format_named(_MOTION_FORMAT.get(self.skeleton_format, self.skeleton_format))
+        return fmt.skeleton_from_text(self.skeleton_text, name=self.skeleton_name,
+                                      **self.read_options)
 
     def compute_payload_sha256(self, motion: Motion | None = None) -> str:
         motion = motion or self.read_motion()
-        header = _payload_header(self.fps, motion, self.metadata, self.bone_names,
-                                 sha256_text(self.asf_text), self.quaternion_storage)
+        text = self.skeleton_text
+        header = _payload_header(self.version, self.fps, motion, self.metadata,
+                                 self.joint_names, sha256_text(text), self.quaternion_storage,
+                                 self.skeleton_format, self.read_options)
         return payload_sha256(header, motion.values, self.read_quaternions(),
-                              self.read_translation(), self.asf_text)
+                              self.read_translation(), text)
 
     def verify(self, motion: Motion | None = None) -> None:
         """Raise :class:`IntegrityError` unless the arrays match the recorded hash."""
@@ -384,14 +435,8 @@ class ClipFile:
         return out
 
 
-def check_format_version(group, path) -> None:
-    version = group.attrs.get("format_version")
-    if version is None:
-        raise StoreError(f"group {group.name} has no format_version", file=path)
-    if int(version) > FORMAT_VERSION:
-        raise FormatVersionError(
-            f"group {group.name} has format_version {int(version)}; this bmsdb reads "
-            f"clip files up to version {FORMAT_VERSION}: upgrade bmsdb", file=path)
+def check_format_version(group, path) -> int:
+    return check_version(FORMAT, group.attrs.get("format_version"), path, f"group {group.name}")
 
 
 def read_clip_file(path, verify: bool = True) -> Clip:

@@ -59,7 +59,8 @@ class Subject(Base):
 
 
 class Skeleton(Base):
-    """An ASF skeleton, stored once however many clips use it."""
+    """A skeleton (its source text: an ASF file, a BVH HIERARCHY), stored once
+    however many clips use it."""
 
     __tablename__ = "skeletons"
     __table_args__ = STABLE_IDS
@@ -67,8 +68,11 @@ class Skeleton(Base):
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     name: Mapped[str] = mapped_column(String(255))
     content_sha256: Mapped[str] = mapped_column(SHA256, unique=True)
-    asf_text: Mapped[str] = mapped_column(Text, deferred=True)  # loaded when asked for
+    #: the column kept its first name, from when only ASF text was stored
+    source_text: Mapped[str] = mapped_column("asf_text", Text, deferred=True)
     bone_names: Mapped[list] = mapped_column(JSONDocument)
+    format: Mapped[str] = mapped_column(String(16), server_default="asf")
+    rig: Mapped[str] = mapped_column(String(255), server_default="")
 
 
 class Clip(Base):
@@ -79,7 +83,7 @@ class Clip(Base):
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     name: Mapped[str] = mapped_column(String(255), unique=True)
-    #: sha256 of the AMC file's bytes: ingesting the same file again is a no-op.
+    #: sha256 of the motion file's bytes: ingesting the same file again is a no-op.
     content_sha256: Mapped[str] = mapped_column(SHA256, index=True)
     #: sha256 of the arrays and header in the HDF5 file (``check`` recomputes it).
     payload_sha256: Mapped[str] = mapped_column(SHA256)
@@ -95,6 +99,8 @@ class Clip(Base):
     #: Free-form metadata (the metadata sheet's columns), text values.
     extra: Mapped[dict[str, Any]] = mapped_column("metadata", JSONDocument)
     ingested_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    #: the motion file's format (amc, bvh)
+    format: Mapped[str] = mapped_column(String(16), server_default="amc", index=True)
 
     subject: Mapped[Optional[Subject]] = relationship(lazy="joined")
     skeleton: Mapped[Skeleton] = relationship(lazy="joined")
@@ -143,17 +149,3 @@ class Descriptor(Base):
         ForeignKey("segments.id", ondelete="CASCADE"), index=True)
     kind: Mapped[str] = mapped_column(String(64), index=True)
     vector: Mapped[bytes] = mapped_column(LargeBinary)
-
-
-class IndexState(Base):
-    """What a built faiss index was built from, so it can tell when it is stale."""
-
-    __tablename__ = "index_state"
-    __table_args__ = STABLE_IDS
-
-    id: Mapped[int] = mapped_column(Integer, primary_key=True)
-    name: Mapped[str] = mapped_column(String(64), unique=True)
-    factory: Mapped[str] = mapped_column(String(255))
-    ntotal: Mapped[int] = mapped_column(BigInteger)
-    built_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
-    catalogue_checksum: Mapped[str] = mapped_column(SHA256)

@@ -5,7 +5,8 @@ from typing import Optional
 
 import typer
 
-from bmsdb.clip import clip_summary, load_clip
+from bmsdb.archive import load_clip
+from bmsdb.clip import clip_summary
 
 from ..main import store_of
 from ..output import print_fields, print_json

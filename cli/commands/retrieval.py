@@ -78,7 +78,7 @@ def _clip_fps(archive, clip) -> float:
         row = archive.catalogue.clip_by_name(session, clip)
         if row is not None:
             return row.fps
-    from bmsdb.clip import load_clip
+    from bmsdb.archive import load_clip
     return load_clip(clip).fps
 
 
@@ -122,18 +122,16 @@ def index_rebuild(ctx: typer.Context,
                                                              "Flat, or IVF<n>,Flat for large archives)."),
                   json: bool = typer.Option(False, "--json", help="Print JSON.")):
     """Build the pose and descriptor indexes anew from the clip files."""
-    from bmsdb.retrieval import rebuild_index
     with _archive(ctx) as archive, progress_bar("indexing", json) as progress:
-        status = rebuild_index(archive, progress=progress, factory=factory)
+        status = archive.rebuild_index(progress=progress, factory=factory)
     print_json(status) if json else print_fields(list(status.items()))
 
 
 @index_app.command("status")
 def index_status_cmd(ctx: typer.Context, json: bool = typer.Option(False, "--json")):
     """What the index is (factory, size) and whether it agrees with the catalogue."""
-    from bmsdb.retrieval import index_status
     with _archive(ctx) as archive:
-        status = index_status(archive)
+        status = archive.index_status()
     print_json(status) if json else print_fields(list(status.items()))
     if status["stale"]:
         raise typer.Exit(4)
@@ -152,7 +150,7 @@ def register(app: typer.Typer) -> None:
               json: bool = typer.Option(False, "--json", help="Print a JSON summary.")):
         """The bilateral cross-spectrum of two clips: Z_AB red, Z*_AB (A against the
         mirror of B) cyan; picture and, with --npz, the numbers."""
-        from bmsdb.clip import load_clip
+        from bmsdb.archive import load_clip
         from bmsdb.picture import clip_picture, spectra_picture
         from bmsdb.spectra import clip_spectra
         store = store_of(ctx)

@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from bmsdb.clip import load_clip
+from bmsdb.archive import load_clip
 from bmsdb.errors import ParameterError
 from bmsdb.picture import DEFAULT_THETA_MAX, MAX_SIDE, clip_picture, spectra_picture
 from bmsdb.spectra import MAX_DIRECT_VALUES, clip_spectra

@@ -7,9 +7,10 @@ from typing import List, Optional
 
 import typer
 
-from bmsdb.clip import load_clip
+from bmsdb.archive import load_clip
 from bmsdb.errors import ParameterError
-from bmsdb.motion_graph import build_graph_file, graph_walk, load_graph
+from bmsdb.graphs import build_graph_file, graph_walk
+from bmsdb.motion_graph import load_graph
 from bmsdb.splice import (DEFAULT_MIN_SEPARATION_S, DEFAULT_THRESHOLD_DEG, DEFAULT_WINDOW_S,
                           clip_splice_points)
 

@@ -1,0 +1,89 @@
+"""The catalogue's motif rows: segments, motif labels and descriptors of each
+clip, written by ingest and read by queries and the index (all their SQL)."""
+from __future__ import annotations
+
+from typing import Iterator
+
+import numpy as np
+from sqlalchemy import delete, select
+from sqlalchemy.orm import Session
+
+from .models import Clip, Descriptor, MotifLabel, Segment
+
+#: Which motif descriptors the rows hold (bumped when descriptors change shape).
+DESCRIPTOR_KIND = "motif-v1"
+
+
+def store_motifs(session: Session, clip_id: int, result) -> None:
+    """Replace a clip's segments, motif labels and descriptors (the caller commits).
+    ``result`` is a :class:`bmsdb.motifs.MotifResult`. Each label is attached to
+    the segment holding its start."""
+    for table in (MotifLabel, Descriptor, Segment):
+        session.execute(delete(table).where(table.clip_id == clip_id))
+    segments = []
+    for (a, b), vector in zip(result.segments, result.segment_descriptors):
+        row = Segment(clip_id=clip_id, start_frame=int(a), end_frame=int(b))
+        session.add(row)
+        segments.append(row)
+    session.flush()
+    for row, vector in zip(segments, result.segment_descriptors):
+        session.add(Descriptor(clip_id=clip_id, segment_id=row.id, kind=DESCRIPTOR_KIND,
+                               vector=np.asarray(vector, np.float32).tobytes()))
+    session.add(Descriptor(clip_id=clip_id, segment_id=None, kind=DESCRIPTOR_KIND,
+                           vector=np.asarray(result.clip_descriptor, np.float32).tobytes()))
+    for f in result.findings:
+        seg = next((s for s in segments if s.start_frame <= f.start < s.end_frame), None)
+        session.add(MotifLabel(clip_id=clip_id, segment_id=None if seg is None else seg.id,
+                               motif=f.motif, start_frame=int(f.start), end_frame=int(f.end),
+                               score=float(f.score), partner_start=f.partner_start,
+                               partner_end=f.partner_end, period=f.period))
+
+
+def stored_descriptors(session: Session, clip_ids=None) -> Iterator[tuple[str, int, np.ndarray]]:
+    """(kind "segments" | "clips", row id, vector) of the stored descriptors."""
+    query = select(Descriptor).where(Descriptor.kind == DESCRIPTOR_KIND)
+    if clip_ids is not None:
+        query = query.where(Descriptor.clip_id.in_(list(clip_ids)))
+    for row in session.scalars(query):
+        kind, id_ = (("segments", row.segment_id) if row.segment_id is not None
+                     else ("clips", row.clip_id))
+        yield kind, id_, np.frombuffer(row.vector, dtype=np.float32)
+
+
+def analysed_clip_ids(session: Session) -> set[int]:
+    """Clips that have stored motifs (their clip descriptor exists)."""
+    return set(session.scalars(select(Descriptor.clip_id).where(Descriptor.segment_id.is_(None))))
+
+
+def segment_ids(session: Session, clip_ids=None) -> set[int]:
+    """Segment row ids, of some clips or of all."""
+    query = select(Segment.id)
+    if clip_ids is not None:
+        query = query.where(Segment.clip_id.in_(list(clip_ids)))
+    return set(session.scalars(query))
+
+
+def segments_of(session: Session, clip_id: int) -> list[Segment]:
+    return list(session.scalars(select(Segment).where(Segment.clip_id == clip_id)
+                                .order_by(Segment.start_frame)))
+
+
+def labels_of(session: Session, clip_id: int) -> list[MotifLabel]:
+    return list(session.scalars(select(MotifLabel).where(MotifLabel.clip_id == clip_id)
+                                .order_by(MotifLabel.start_frame, MotifLabel.motif)))
+
+
+def labels_of_motif(session: Session, motif: str, min_score: float = 0.0,
+                    limit: int | None = None):
+    """(label, clip name, clip fps) of one motif, best first."""
+    query = (select(MotifLabel, Clip.name, Clip.fps).join(Clip, Clip.id == MotifLabel.clip_id)
+             .where(MotifLabel.motif == motif, MotifLabel.score >= min_score)
+             .order_by(MotifLabel.score.desc(), Clip.name, MotifLabel.start_frame))
+    if limit:
+        query = query.limit(limit)
+    return session.execute(query)
+
+
+def payloads(session: Session) -> dict[int, str]:
+    """{clip id: payload sha256} of every clip."""
+    return {i: p for i, p in session.execute(select(Clip.id, Clip.payload_sha256))}
