@@ -483,19 +483,24 @@ def _heading_matrices(headings) -> np.ndarray:
     return out
 
 
-def motion_reflection_means(global_rotations, twins, headings=None) -> np.ndarray:
+def motion_reflection_means(global_rotations, twins, headings=None, *,
+                            world_joints=None) -> np.ndarray:
     """The mean over frames of G_twinᵀ·S_f·G_j, symmetrised so that joint and twin
     agree (E_twin = E_jᵀ). S_f is the sagittal reflection of frame f's heading
     (radians about +Y, ``headings`` (N,)); None takes S_w (subject facing ±Z).
+    ``world_joints`` (J,) bool marks joints above the body (a BVH root above the
+    pelvis): they do not turn with the subject, so S_w is theirs whatever the heading.
     (N, J, 3, 3), (J,), (N,) -> (J, 3, 3)."""
     g = np.asarray(global_rotations, float)
     twins = np.asarray(twins)
-    if headings is None:
-        s = np.broadcast_to(SAGITTAL, (g.shape[0], 3, 3))
-    else:
+    world = np.broadcast_to(SAGITTAL, (g.shape[0], 3, 3))
+    s = np.broadcast_to(world, (g.shape[1],) + world.shape)
+    if headings is not None:
         h = _heading_matrices(headings)
-        s = h @ SAGITTAL @ np.transpose(h, (0, 2, 1))
-    e = np.einsum("njba,nbc,njcd->jad", g[:, twins], s, g) / g.shape[0]
+        s = np.repeat((h @ SAGITTAL @ np.transpose(h, (0, 2, 1)))[None], g.shape[1], axis=0)
+        if world_joints is not None:
+            s[np.asarray(world_joints, bool)] = world
+    e = np.einsum("njba,jnbc,njcd->jad", g[:, twins], s, g) / g.shape[0]
     return 0.5 * (e + np.transpose(e[twins], (0, 2, 1)))
 
 
@@ -503,14 +508,16 @@ def _closest(pool: np.ndarray, target: np.ndarray) -> np.ndarray:
     return pool[int(np.argmax(np.einsum("kab,ab->k", pool, target)))]
 
 
-def reflections_from_motion(global_rotations, twins, headings=None) -> np.ndarray:
+def reflections_from_motion(global_rotations, twins, headings=None, *,
+                            world_joints=None) -> np.ndarray:
     """Reflections estimated from motion: :func:`motion_reflection_means` snapped to
     the nearest signed permutation with det −1 (a reflection for self-twins). Per
     clip this is unreliable on limbs (README: a 90° twist in 40 of 186 Bandai
     files); use it to break ties among the rest-pose candidates.
     (N, J, 3, 3), (J,), (N,) -> (J, 3, 3)."""
     twins = np.asarray(twins)
-    means = motion_reflection_means(global_rotations, twins, headings)
+    means = motion_reflection_means(global_rotations, twins, headings,
+                                    world_joints=world_joints)
     out = np.empty_like(means)
     for k, t in enumerate(twins):
         if t < k:
@@ -949,9 +956,12 @@ def resolve_rig(names, parents, offsets, end_sites, spec: RigSpec | None = None,
     roles_idx = {r: index[j] for r, j in roles.items()}
     frame = _root_frame_of(roles_idx, names, parents, offsets, twins, reflections)
     if global_rotations is not None and any(s == "default" for s in mirror_source):
-        headings = _headings(global_rotations, roles_idx["root"], frame) \
-            if "root" in roles_idx else None
-        means = motion_reflection_means(global_rotations, twins, headings)
+        headings, world = None, None
+        if "root" in roles_idx:
+            r = roles_idx["root"]
+            headings = _headings(global_rotations, r, frame)
+            world = np.array([k in _ancestors(parents, r)[1:] for k in range(n)])
+        means = motion_reflection_means(global_rotations, twins, headings, world_joints=world)
         for k in range(n):
             if mirror_source[k] == "default" and twins[k] >= k:
                 reflections[k] = _closest(candidates[k], means[k])
