@@ -30,7 +30,7 @@ found from common names, the spine chain from the structure.
     [mirror]
     "Jnt12" = [[-1, 0, 0], [0, 1, 0], [0, 0, 1]]   # rows; orthogonal, det −1
     "Jnt3" = "-z"              # shorthands: "-x", "-y", "-z" (one axis negated),
-    "Jnt4" = "-I"              # "-I" (all three), or the images of x, y, z: "y x -z"
+    "Jnt4" = "-I"              # "-I" (all three), or the images of x, y, z: "y x z"
 
 A reflection named for one twin gives the other's as its transpose. The two known
 rigs (Bandai-Namco, iClone Character Creator) have built-in files in
@@ -649,7 +649,7 @@ def _matrix(value, fail) -> np.ndarray:
             sign, axis = (-1.0, word[1:]) if word.startswith("-") else (1.0, word.lstrip("+"))
             if axis not in _AXIS_UNIT or len(words) != 3:
                 fail(f"mirror {value!r} is not a matrix, \"-x\", \"-y\", \"-z\", \"-I\" "
-                     f"or three signed axes such as \"y x -z\"")
+                     f"or three signed axes such as \"y x z\"")
             m[_AXIS_UNIT[axis], col] = sign
         return m
     try:
@@ -802,7 +802,7 @@ def match_builtin(names) -> RigSpec | None:
 
 # ---- resolving a rig ---------------------------------------------------------------------
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Rig:
     """Twins, roles and mirror of one skeleton, and where each came from.
 

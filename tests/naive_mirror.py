@@ -83,11 +83,12 @@ def _axis_matrix(axis: str, degrees: float) -> np.ndarray:
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
 
 
-def local_motion(bvh: NaiveBvh):
-    """Per frame and joint the local rotation matrix and local translation (the
-    position channels where the joint has them, else its OFFSET):
+def local_motion(bvh: NaiveBvh, step: int = 1):
+    """Per frame (every ``step``-th) and joint the local rotation matrix and local
+    translation (the position channels where the joint has them, else its OFFSET):
     ((N, J, 3, 3), (N, J, 3), (J,) bool has-position-channels)."""
-    n, j = len(bvh.frames), len(bvh.names)
+    frames = bvh.frames[::step]
+    n, j = len(frames), len(bvh.names)
     rot = np.zeros((n, j, 3, 3))
     trans = np.zeros((n, j, 3))
     has_pos = np.zeros(j, bool)
@@ -97,7 +98,7 @@ def local_motion(bvh: NaiveBvh):
             r = np.eye(3)
             t = list(bvh.offsets[k])
             for ch in bvh.channels[k]:
-                v = bvh.frames[f, col]
+                v = frames[f, col]
                 col += 1
                 if ch.endswith("rotation"):
                     r = r @ _axis_matrix(ch[0].upper(), v)

@@ -350,8 +350,8 @@ def test_bandai_root_frame_and_iclone_face_are_as_the_data_says():
 def test_root_frame_stands_the_subject_upright(path):
     b, names, parents, offsets, ends = bvh_arrays(path)
     r = rig.resolve_rig(names, parents, offsets, ends)
-    rot, trans, _ = nm.local_motion(b)
-    glob, _ = nm.forward(b.parents, rot[::8], trans[::8])
+    rot, trans, _ = nm.local_motion(b, step=8)
+    glob, _ = nm.forward(b.parents, rot, trans)
     root = names.index(r.roles["root"])
     tilt = [np.degrees(np.arccos(np.clip((g @ r.root_frame)[1, 1], -1, 1))) for g in glob[:, root]]
     assert np.median(tilt) < 25.0     # canonical up is world up, give or take a bow
@@ -384,9 +384,8 @@ def test_reflections_from_motion_recover_a_known_mirror():
 def test_mirror_forward_kinematics_equals_mirrored_positions(path):
     b, names, parents, offsets, ends = bvh_arrays(path)
     r = rig.resolve_rig(names, parents, offsets, ends)
-    rot, trans, has_pos = nm.local_motion(b)
-    step = max(1, len(rot) // 150)                   # every file, up to ~150 frames of it
-    rot, trans = rot[::step], trans[::step]
+    # every file, up to ~150 frames of it
+    rot, trans, has_pos = nm.local_motion(b, step=max(1, len(b.frames) // 150))
     _, pos = nm.forward(b.parents, rot, trans)
     rot_m, trans_m = nm.mirror_motion(b.parents, r.twins, r.reflections, rot, trans, has_pos)
     _, pos_m = nm.forward(b.parents, rot_m, trans_m)
