@@ -68,6 +68,20 @@ def local_quaternions(skeleton: Skeleton, values: np.ndarray, layout,
         from ._quat_kernel import compose_xyz
         compose_xyz(np.ascontiguousarray(values), np.array(xyz_cols, dtype=np.int64),
                     np.array(xyz_joints, dtype=np.int64), skeleton.axes, scale, out)
+    _compose_other(skeleton, values, scale, other, out)
+    _turn_root_into_world(skeleton, out)
+    return out
+
+
+def _turn_root_into_world(skeleton: Skeleton, q: np.ndarray) -> None:
+    """A Z-up source's root rotation turned Y-up: ``L_root ← world·L_root`` (in place)."""
+    if not np.array_equal(skeleton.world, np.eye(3)):
+        w = matrix_to_quaternion(skeleton.world[None])[0]
+        q[:, 0] = canonical_sign(quaternion_multiply(w[None], q[:, 0]))
+
+
+def _compose_other(skeleton, values, scale, other, out) -> None:
+    n = values.shape[0]
     for k, cols, order in other:
         e = np.zeros((n, 4))
         e[:, 0] = 1.0
@@ -78,7 +92,6 @@ def local_quaternions(skeleton: Skeleton, values: np.ndarray, layout,
         out[:, k, 1:] = e[:, 1:] @ c.T  # conjugating by C is (w, C·v)
         negative = out[:, k, 0] < 0
         out[negative, k] *= -1.0
-    return out
 
 
 def joint_translations(skeleton: Skeleton, values: np.ndarray, layout) -> np.ndarray:
@@ -104,7 +117,7 @@ def root_translation(skeleton: Skeleton, values: np.ndarray, layout) -> np.ndarr
             for k, d in enumerate(dofs):
                 if d in TRANSLATION_CHANNELS:
                     out[:, "xyz".index(d[1])] = values[:, col + k]
-    return out * skeleton.metres_per_unit
+    return (out * skeleton.metres_per_unit) @ skeleton.world.T
 
 
 def has_joint_translations(skeleton: Skeleton) -> bool:
@@ -212,7 +225,8 @@ def mirror_values(skeleton: Skeleton, values: np.ndarray, layout) -> np.ndarray:
 def channel_values(skeleton: Skeleton, local_q: np.ndarray, joint_offsets: np.ndarray,
                    layout, angle_unit: str = "deg") -> np.ndarray:
     """Channel values that give these rotations and offsets (the inverse of
-    :func:`local_quaternions` and :func:`joint_translations`): each joint's
+    :func:`local_quaternions` and :func:`joint_translations`; the root's offset is
+    its translation in the model's world, as :func:`root_translation` gives): each joint's
     ``Cᵀ·L·C`` decomposed in its rotation order. Joints with fewer than three
     rotation channels must rotate only about those axes.
     local_q: (N, J, 4), joint_offsets: (N, J, 3) metres -> (N, C)."""
@@ -220,6 +234,10 @@ def channel_values(skeleton: Skeleton, local_q: np.ndarray, joint_offsets: np.nd
     out = np.zeros((n, sum(len(d) for _, d in layout)))
     to_unit = 1.0 / _angle_scale(angle_unit)
     matrices = quaternion_to_matrix(local_q)
+    joint_offsets = joint_offsets.copy()
+    if not np.array_equal(skeleton.world, np.eye(3)):  # back into the source's world
+        matrices[:, 0] = skeleton.world.T[None] @ matrices[:, 0]
+        joint_offsets[:, 0] = joint_offsets[:, 0] @ skeleton.world
     for name, dofs, col in _columns(layout):
         k = skeleton.index[name]
         order = skeleton.rotation_orders[k]
@@ -246,8 +264,10 @@ def mirror_channel_values(skeleton: Skeleton, values: np.ndarray, layout,
     if skeleton.channel_mirror_exact():
         return mirror_values(skeleton, values, layout)
     q = mirror_rotations(skeleton, local_quaternions(skeleton, values, layout, angle_unit))
-    offsets = mirror_joint_offsets(skeleton, joint_translations(skeleton, values, layout))
-    return channel_values(skeleton, q, offsets, layout, angle_unit)
+    offsets = joint_translations(skeleton, values, layout)
+    offsets[:, 0] = root_translation(skeleton, values, layout)  # in the model's world
+    return channel_values(skeleton, q, mirror_joint_offsets(skeleton, offsets), layout,
+                          angle_unit)
 
 
 # ---- states -----------------------------------------------------------------------

@@ -13,6 +13,7 @@ import numpy as np
 
 from .kinematics import states
 from .motifs import analysis_frames
+from .rig import ROLE_BY_NAME
 from .skeleton import ROLE_JOINT_SETS
 
 ANALYSIS_FPS = 30.0
@@ -21,15 +22,8 @@ INDEX_ROOT = "heading-free"
 POSE_ROLES: tuple[str, ...] = ROLE_JOINT_SETS[INDEX_JOINTS]
 
 
-def _twin_role(role: str) -> str:
-    for a, b in (("left_", "right_"), ("right_", "left_")):
-        if role.startswith(a):
-            return b + role[len(a):]
-    return role
-
-
 #: The mirror permutation of the slots: each role takes its twin role's rotation.
-POSE_TWINS = np.array([POSE_ROLES.index(_twin_role(r)) for r in POSE_ROLES], dtype=np.intp)
+POSE_TWINS = np.array([POSE_ROLES.index(ROLE_BY_NAME[r].twin) for r in POSE_ROLES], dtype=np.intp)
 
 
 def role_states(clip, roles=POSE_ROLES, root: str = INDEX_ROOT) -> np.ndarray:

@@ -22,7 +22,9 @@ without knowing the file it came from:
   …, see :data:`ROLE_JOINT_SETS`); ``reflections`` (J, 3, 3) the constant
   reflection M_j of each joint's frame through the body's sagittal plane
   (``L*_j = M_parentᵀ·L_twin(j)·M_j``); ``up`` the source's up axis, ``unit``
-  its length unit (``metres_per_unit`` converts).
+  its length unit (``metres_per_unit`` converts); ``world`` (3, 3) the rotation
+  that turns the source's world into the model's (+Y up, +X left, +Z forward),
+  applied to the root's rotation and translation (identity for Y-up sources).
 
 It holds no motion and knows no file format: ``source`` is an opaque object
 the reader that made it may use to write the skeleton back.
@@ -36,6 +38,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .errors import ParameterError
+from .rig import JOINT_SETS
 
 ROTATION_CHANNELS = ("rx", "ry", "rz")
 TRANSLATION_CHANNELS = ("tx", "ty", "tz")
@@ -44,19 +47,9 @@ ROTATION_DOFS, TRANSLATION_DOFS = ROTATION_CHANNELS, TRANSLATION_CHANNELS
 #: The world's sagittal reflection: +X is the subject's left, +Y up, +Z forward.
 WORLD_SAGITTAL = np.diag([-1.0, 1.0, 1.0])
 
-#: Named joint sets, by role (DESIGN.md §3), so they mean the same on every rig.
-#: ``paper`` is the paper's 15 joints; a role the rig lacks is left out.
-ROLE_JOINT_SETS: dict[str, tuple[str, ...]] = {
-    "paper": ("root", "spine", "spine_upper", "chest", "neck", "neck_upper", "head",
-              "left_hip", "right_hip", "left_knee", "right_knee",
-              "left_shoulder", "right_shoulder", "left_elbow", "right_elbow"),
-    "spine": ("spine", "spine_upper", "chest", "neck", "neck_upper", "head"),
-    "legs": ("left_hip", "left_knee", "left_ankle", "left_toes",
-             "right_hip", "right_knee", "right_ankle", "right_toes"),
-    "arms": ("left_clavicle", "left_shoulder", "left_elbow", "left_wrist", "left_hand",
-             "left_fingers", "left_thumb", "right_clavicle", "right_shoulder",
-             "right_elbow", "right_wrist", "right_hand", "right_fingers", "right_thumb"),
-}
+#: Named joint sets, by role (DESIGN.md §3; the table is :data:`bmsdb.rig.JOINT_SETS`),
+#: so they mean the same on every rig. ``paper`` is the paper's 15 joints.
+ROLE_JOINT_SETS = JOINT_SETS
 #: ``all``: every joint that rotates, resolved per skeleton.
 JOINT_SET_NAMES = ("paper", "all", "spine", "legs", "arms")
 
@@ -89,6 +82,7 @@ class Skeleton:
     metres_per_unit: float = 1.0
     unit: str = "m"
     up: str = "y"
+    world: np.ndarray | None = None
     rig: str = ""
     source_format: str = ""
     source: Any = field(default=None, repr=False)
@@ -110,6 +104,7 @@ class Skeleton:
                                         (n, 3, 3)))
         put(self, "root_frame", _array(np.eye(3) if self.root_frame is None
                                        else self.root_frame, (3, 3)))
+        put(self, "world", _array(np.eye(3) if self.world is None else self.world, (3, 3)))
         put(self, "roles", dict(self.roles))
         if len(self.channels) != n or len(self.rotation_orders) != n:
             raise ParameterError("a skeleton needs channels and a rotation order per joint")

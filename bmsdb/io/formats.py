@@ -97,6 +97,8 @@ def _asf_skeleton(asf_path) -> tuple[Skeleton, str]:
 
 
 def _read_amc_source(path: str, *, asf=None, **ignored) -> SourceRead:
+    """An AMC file on its ASF skeleton (``asf``: a path or a Skeleton; found
+    beside the file by CMU naming when not given). BVH options are ignored."""
     from .amc import parse_amc
     if isinstance(asf, Skeleton):
         skeleton, text = asf, ""
@@ -122,10 +124,32 @@ def _looks_like_amc(head: bytes) -> bool:
     return text[:1] in (b"#", b":") or text[:1].isdigit()
 
 
+# ---- BVH -------------------------------------------------------------------------------
+def _read_bvh_source(path: str, **options) -> SourceRead:
+    from .bvh_model import read_bvh_source
+    return read_bvh_source(path, **options)
+
+
+def _bvh_from_text(text: str, name: str, **options) -> Skeleton:
+    from .bvh_model import bvh_skeleton_from_text
+    return bvh_skeleton_from_text(text, name, **options)
+
+
+def _write_bvh(path, clip, **ignored) -> None:
+    from .bvh_model import write_bvh_clip
+    write_bvh_clip(path, clip)
+
+
+def _looks_like_bvh(head: bytes) -> bool:
+    return head.lstrip().upper().startswith(b"HIERARCHY")
+
+
 # ---- the table -----------------------------------------------------------------------
 FORMATS: tuple[MotionFormat, ...] = (
     MotionFormat("amc", (".amc",), "Acclaim AMC motion (with its ASF skeleton)",
                  _looks_like_amc, _read_amc_source, _asf_from_text, _write_amc),
+    MotionFormat("bvh", (".bvh",), "Biovision BVH (any rig)",
+                 _looks_like_bvh, _read_bvh_source, _bvh_from_text, _write_bvh),
 )
 
 
