@@ -36,7 +36,7 @@ class BmsdbError(Exception):
 
 
 class ParseError(BmsdbError):
-    """A file is not valid ASF, AMC or metadata-sheet text."""
+    """A file is not valid ASF, AMC, BVH or metadata-sheet text."""
 
     exit_code = 2
 
@@ -47,6 +47,10 @@ class AsfError(ParseError):
 
 class AmcError(ParseError):
     """An AMC motion file is malformed or does not fit its skeleton."""
+
+
+class BvhError(ParseError):
+    """A BVH motion file is malformed."""
 
 
 class MetadataError(ParseError):
