@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import BvhError, ParameterError
-from ._text import decode_text, first_control_byte, read_bytes
+from ._text import first_control_byte, read_bytes
 
 CHANNEL_NAMES = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 
@@ -114,8 +114,10 @@ def parse_bvh(data: bytes | str, path: str = "<bvh>") -> BvhDocument:
         data = data.encode("utf-8")
     if not data.strip():
         raise BvhError("empty file: not a BVH file", file=path, line=1)
-    if first_control_byte(data) is not None:
-        decode_text(data, path, "BVH", BvhError)  # raises, naming the line
+    bad = first_control_byte(data)
+    if bad is not None:
+        raise BvhError(f"binary data (byte 0x{data[bad]:02x} at offset {bad}): not a BVH "
+                       "text file", file=path, line=data.count(b"\n", 0, bad) + 1)
     header = _Header(data, path)
     values = _fast_frames(data, header)
     if values is None:
