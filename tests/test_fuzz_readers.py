@@ -1,7 +1,7 @@
-"""Fuzzed readers: mutated real ASF and AMC files give a result or a BmsdbError
+"""Fuzzed readers: mutated real ASF, AMC and BVH files give a result or a BmsdbError
 naming file and line — nothing else, in bounded time and memory.
 
-Mutations start from every real file in fixtures/ and the shared CMU folder:
+Mutations start from every real file in fixtures/ and the shared CMU and BVH folders:
 truncations at every kind of boundary, bit flips, swapped and duplicated tokens,
 huge and tiny numbers, NaN spellings, non-UTF-8 bytes, endless lines, a million
 bones. Inputs that once broke a reader are kept in fixtures/fuzz/ and replayed.
@@ -23,7 +23,10 @@ import bmsdb
 from bmsdb.errors import BmsdbError
 from bmsdb.io.amc import parse_amc
 from bmsdb.io.asf import parse_asf
+from bmsdb.io.bvh import BvhDocument, parse_bvh
 from conftest import FIXTURES, ROOT, SHARED_CMU
+from test_io_bvh import FIXTURE as BVH_FIXTURE
+from test_io_bvh import SHARED_BVH
 
 REGRESSIONS = ROOT / "fixtures" / "fuzz"
 NAN_SPELLINGS = ["nan", "NaN", "-nan", "+NAN", "inf", "-inf", "Infinity", "1e999", "-1e400",
@@ -62,6 +65,8 @@ def read_or_refuse(kind: str, data: bytes, skeleton=None):
                 from bmsdb.io._text import decode_text
                 from bmsdb.errors import AsfError
                 return parse_asf(decode_text(data, path, "ASF", AsfError), path=path)
+            if kind == "bvh":
+                return parse_bvh(data, path=path)
             return parse_amc(data, skeleton, path=path)
         except BmsdbError as exc:
             assert exc.file == path, f"error without the file: {exc!r}"
@@ -73,6 +78,12 @@ def check_result(result):
     if isinstance(result, bmsdb.io.Motion):
         assert np.isfinite(result.values).all()
         assert result.values.ndim == 2 and result.frames >= 1
+    if isinstance(result, BvhDocument):
+        assert np.isfinite(result.values).all() and result.values.dtype == np.float64
+        assert result.values.shape[1] == result.channel_count
+        assert result.joints[0].parent == -1
+        assert all(0 <= j.parent < k for k, j in enumerate(result.joints) if k)
+        assert len({j.name for j in result.joints}) == len(result.joints)
 
 
 # ---- deterministic mutations of real files -----------------------------------------
@@ -164,6 +175,104 @@ def test_mutated_asf_files(asf):
         result = read_or_refuse("asf", mutated)
         kinds.add(type(result).__name__)
     assert "AsfError" in kinds
+
+
+# ---- BVH ---------------------------------------------------------------------------
+BVH_KEYWORDS = ["ROOT", "JOINT", "End", "Site", "{", "}", "OFFSET", "CHANNELS", "MOTION",
+                "Frames:", "Frame", "Time:", "Xrotation", "Yposition", "Wrotation", "7", "-1"]
+
+
+def bvh_files() -> list[Path]:
+    """The fixture, and from the shared folder a Bandai walk and the iClone clip
+    with the root OFFSET (the three layouts: Bandai, iClone with and without RL_BoneRoot)."""
+    names = ("bandai/dataset-1_walk_normal_001.bvh", "iclone/006_02.bvh")
+    return [BVH_FIXTURE] + [SHARED_BVH / n for n in names if (SHARED_BVH / n).is_file()]
+
+
+def first_frames(data: bytes, keep: int) -> bytes:
+    """The file with only its first ``keep`` frame lines, ``Frames:`` to match."""
+    head, _, body = data.partition(b"\nFrame Time:")
+    time_line, _, frames = body.partition(b"\n")
+    head = head[:head.rindex(b"Frames:")] + b"Frames: %d" % keep
+    return head + b"\nFrame Time:" + time_line + b"\n" + b"\n".join(frames.split(b"\n")[:keep]) + b"\n"
+
+
+def bvh_token_mutations(data: bytes, rng: random.Random, count: int = 40) -> list[bytes]:
+    """Keywords, braces and channel names dropped, doubled or put where they do not belong."""
+    lines = data.split(b"\n")
+    hierarchy_end = lines.index(b"MOTION") + 3
+    out = []
+    for _ in range(count):
+        ls = list(lines)
+        k = rng.randrange(hierarchy_end)
+        op = rng.choice(["drop-line", "dup-line", "keyword", "channel-count", "frames"])
+        if op == "drop-line":
+            del ls[k]
+        elif op == "dup-line":
+            ls.insert(k, ls[k])
+        elif op == "keyword":
+            words = ls[k].split() or [b""]
+            words[rng.randrange(len(words))] = rng.choice(BVH_KEYWORDS).encode()
+            ls[k] = b" ".join(words)
+        elif op == "channel-count":
+            k = next((i for i in range(k, hierarchy_end) if b"CHANNELS" in ls[i]), k)
+            ls[k] = ls[k].replace(b"CHANNELS 3", b"CHANNELS %d" % rng.randrange(8))
+        else:
+            k = hierarchy_end - 2
+            ls[k] = b"Frames: " + rng.choice([b"0", b"1", b"-1", b"99999999999999999999",
+                                              b"1e3", b"", b"%d" % rng.randrange(400)])
+        out.append(b"\n".join(ls))
+    return out
+
+
+@pytest.mark.parametrize("bvh", bvh_files(), ids=lambda p: p.name)
+def test_mutated_bvh_files(bvh):
+    rng = random.Random(bvh.name)
+    data = first_frames(bvh.read_bytes(), 40)
+    inputs = (truncations(data, rng) + token_mutations(data, rng) + byte_mutations(data, rng)
+              + bvh_token_mutations(data, rng))
+    kinds = set()
+    for mutated in inputs:
+        result = read_or_refuse("bvh", mutated)
+        check_result(result)
+        kinds.add(type(result).__name__)
+    assert kinds == {"BvhError", "BvhDocument"}   # the mutations break things, not everything
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data())
+def test_random_edits_of_a_real_bvh(data):
+    """Property: any splice of random bytes into a real BVH reads or is refused."""
+    source = first_frames(BVH_FIXTURE.read_bytes(), 8)
+    at = data.draw(st.integers(0, len(source)))
+    cut = data.draw(st.integers(0, 200))
+    junk = data.draw(st.one_of(st.binary(max_size=64),
+                               st.sampled_from(NAN_SPELLINGS + NUMBERS + BVH_KEYWORDS).map(str.encode),
+                               st.text(max_size=32).map(lambda t: t.encode("utf-8"))))
+    check_result(read_or_refuse("bvh", source[:at] + junk + source[at + cut:]))
+
+
+def test_pathological_bvh_inputs_are_refused_quickly_and_in_bounded_memory():
+    head = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xrotation Yrotation Zrotation\n}\nMOTION\n"
+    deep = ("HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 0\n"
+            + "".join(f"JOINT j{k}\n{{\nOFFSET 0 0 0\nCHANNELS 0\n" for k in range(30_000)))
+    cases = {
+        "endless frame line": head + "Frames: 1\nFrame Time: 1\n" + "1 " * 3_000_000,
+        "endless joint name": "HIERARCHY\nROOT " + "r" * 5_000_000,
+        "a vast Frames: count": head + "Frames: 10000000000000000\nFrame Time: 1\n1 2 3\n",
+        "a million frame lines too many": head + "Frames: 1\nFrame Time: 1\n" + "1 2 3\n" * 1_000_000,
+        "only newlines": "\n" * 2_000_000,
+        "30,000 nested joints, never closed": deep,
+    }
+    for name, text in cases.items():
+        tracemalloc.start()
+        result = read_or_refuse("bvh", text.encode())
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        assert isinstance(result, BmsdbError), name
+        assert peak < 40 * len(text) + 50_000_000, (name, peak, len(text))
+    closed = deep + "}\n" * 30_001 + "MOTION\nFrames: 0\nFrame Time: 1\n"
+    assert len(read_or_refuse("bvh", closed.encode()).joints) == 30_001
 
 
 def test_pathological_inputs_are_refused_quickly_and_in_bounded_memory():

@@ -133,6 +133,7 @@ class _Header:
     def __init__(self, data: bytes, path: str):
         self.data, self.path = data, path
         self.offset, self.line_no = 0, 0
+        self.name_lines: dict[str, int] = {}
         if data.startswith(b"\xef\xbb\xbf"):     # a UTF-8 byte order mark
             self.offset = 3
         self.joints = self._hierarchy()
@@ -245,9 +246,10 @@ class _Header:
                 raise self.error(f"JOINT {name[:40]!r} outside a joint's braces")
             self._ready_for_children(stack[-1])
             parent = stack[-1]["index"]
-        for other in joints:
-            if other["name"] == name:
-                raise self.error(f"duplicate joint name {name[:40]!r} (first on line {other['line']})")
+        if name in self.name_lines:
+            raise self.error(f"duplicate joint name {name[:40]!r} "
+                             f"(first on line {self.name_lines[name]})")
+        self.name_lines[name] = self.line_no
         joint = {"kind": "joint", "what": f"{key} {name[:40]!r}", "name": name, "parent": parent,
                  "offset": None, "channels": None, "end_site": None, "line": self.line_no,
                  "index": len(joints)}
@@ -388,7 +390,8 @@ def _plain_frames(data: bytes, header: _Header) -> np.ndarray:
     """Line by line; raises the BvhError of the first line that is wrong."""
     frames, channels, path = header.frame_count, header.channel_count, header.path
     lines = data[header.body_offset:].split(b"\n")
-    last = max((k for k, raw in enumerate(lines) if raw.split()), default=-1)
+    last = next((k for k in range(len(lines) - 1, -1, -1) if not lines[k].isspace()
+                 and lines[k]), -1)
     rows: list[np.ndarray] = []
     labels = None
     for k, raw in enumerate(lines):
@@ -431,21 +434,24 @@ def format_bvh(doc: BvhDocument, precision: int | None = None) -> str:
         if joint.parent >= 0:
             children[joint.parent].append(k)
     out = ["HIERARCHY"]
-
-    def write(k: int, depth: int) -> None:
+    # depth first without recursion: ("open", k, depth) writes a joint's head and
+    # queues its children, then ("close", k, depth) its End Site and brace
+    todo = [("open", 0, 0)]
+    while todo:
+        step, k, depth = todo.pop()
         joint, pad = doc.joints[k], "\t" * depth
-        out.append(f"{pad}{'ROOT' if joint.parent < 0 else 'JOINT'} {joint.name}")
-        out.append(pad + "{")
-        out.append(f"{pad}\tOFFSET {_triple(joint.offset)}")
-        out.append(f"{pad}\tCHANNELS {len(joint.channels)} {' '.join(joint.channels)}".rstrip())
-        for child in children[k]:
-            write(child, depth + 1)
+        if step == "open":
+            out.append(f"{pad}{'ROOT' if joint.parent < 0 else 'JOINT'} {joint.name}")
+            out.append(pad + "{")
+            out.append(f"{pad}\tOFFSET {_triple(joint.offset)}")
+            out.append(f"{pad}\tCHANNELS {len(joint.channels)} {' '.join(joint.channels)}".rstrip())
+            todo.append(("close", k, depth))
+            todo.extend(("open", child, depth + 1) for child in reversed(children[k]))
+            continue
         if joint.end_site is not None:
             out.extend([f"{pad}\tEnd Site", f"{pad}\t{{",
                         f"{pad}\t\tOFFSET {_triple(joint.end_site)}", f"{pad}\t}}"])
         out.append(pad + "}")
-
-    write(0, 0)
     out += ["MOTION", f"Frames: {doc.frames}", f"Frame Time: {float(doc.frame_time)!r}"]
     number = repr if precision is None else f"{{:.{int(precision)}f}}".format
     out.extend(" ".join(map(number, row)) for row in doc.values.tolist())
