@@ -160,6 +160,15 @@ def forward_kinematics(skeleton: Skeleton, local_q: np.ndarray, translation_m: n
     return pos
 
 
+def joint_centres(skeleton: Skeleton, positions: np.ndarray) -> np.ndarray:
+    """Where each joint turns: its own point (BVH) or, for a bone that moves its
+    own segment (Acclaim), where the bone starts — its parent's end; the root
+    its own point. (N, J, 3) -> (N, J, 3)."""
+    if skeleton.offset_frame == "parent":
+        return positions
+    return positions[:, np.maximum(skeleton.parents, 0)]
+
+
 # ---- the mirror image ------------------------------------------------------------
 def _reflection_quaternions(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
     """n_j = quat(−M_j) per joint and n_parent per joint (the root's parent is the

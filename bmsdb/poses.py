@@ -1,22 +1,69 @@
 """The poses the index holds and the phrase queries compare: each clip's state
-at about ``ANALYSIS_FPS``, in a fixed layout of role slots, so clips of every
-rig share one index (pure; a clip in, arrays out).
+at about ``ANALYSIS_FPS`` on a footing common to every rig (pure; a clip in,
+arrays out).
 
-The slots are the ``paper`` joint set by role (:data:`POSE_ROLES`). A role a rig
-lacks (Bandai's upper back and upper neck) is the identity in every frame: it
-adds nothing to D within the rig, and across rigs it counts as a joint that
-never moves (DESIGN.md: Z = 1 − (13/15)·D on such a rig).
+Rotations are not comparable across rigs: each rig has its own joint frames and
+zero pose (a CMU femur and an iClone thigh doing the same thing differ by up to
+160°). Where the body's segments point is: on the same trial captured as CMU
+AMC and as iClone BVH, the segment directions below agree within 0.3–3.6° on
+average. So the pose index holds, per frame, :data:`POSE_SLOTS`:
+
+* ``pelvis``: the pelvis frame (left = left hip − right hip, up = toward the
+  chest, forward = left × up), heading removed;
+* ``chest``: the shoulder line and the torso's up, in the pelvis's heading
+  frame, so a twist of the upper body shows;
+* ``head`` and each limb segment (hip→knee, knee→ankle, ankle→toes,
+  shoulder→elbow, elbow→wrist): the segment's direction in the pelvis's heading
+  frame, as the shortest rotation from its direction in a T-pose.
+
+Joint centres come from the roles (an Acclaim bone starts at its parent's end).
+Each slot is a unit quaternion, so Z, the chordal embedding and faiss work as
+on joint rotations, and the mirror is the same rule: twins swapped,
+``(w, x, y, z) → (w, x, −y, −z)``. What this footing assumes: roles are found
+(names, a rig file); proportions do not matter (only directions); the twist of
+a limb about its own axis is not seen; Y is up. A slot whose roles a rig lacks
+is the identity in every frame.
+
+:func:`role_states` gives the rotations footing instead (the paper's joint set
+by role), for spectra within one rig.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import states
+from .kinematics import joint_centres, states
+from .rotations import (canonical_sign, heading_twist, matrix_to_quaternion,
+                        quaternion_conjugate, quaternion_to_matrix, remove_heading)
 from .motifs import analysis_frames
 from .rig import ROLE_BY_NAME
 from .skeleton import ROLE_JOINT_SETS
 
 ANALYSIS_FPS = 30.0
+#: (slot, from role, to role); the pelvis and chest are frames, the rest directions
+_SEGMENTS = (
+    ("head", "neck", "head"),
+    ("left_thigh", "left_hip", "left_knee"), ("right_thigh", "right_hip", "right_knee"),
+    ("left_shin", "left_knee", "left_ankle"), ("right_shin", "right_knee", "right_ankle"),
+    ("left_foot", "left_ankle", "left_toes"), ("right_foot", "right_ankle", "right_toes"),
+    ("left_upper_arm", "left_shoulder", "left_elbow"),
+    ("right_upper_arm", "right_shoulder", "right_elbow"),
+    ("left_forearm", "left_elbow", "left_wrist"), ("right_forearm", "right_elbow", "right_wrist"),
+)
+#: each segment's direction in a T-pose facing +Z (+X the left); mirror-symmetric
+_REST_DIRECTIONS = {"head": (0, 1, 0), "thigh": (0, -1, 0), "shin": (0, -1, 0),
+                    "foot": (0, 0, 1), "upper_arm": (1, 0, 0), "forearm": (1, 0, 0)}
+POSE_SLOTS: tuple[str, ...] = ("pelvis", "chest") + tuple(s for s, _, _ in _SEGMENTS)
+
+
+def _slot_twin(slot: str) -> str:
+    for a, b in (("left_", "right_"), ("right_", "left_")):
+        if slot.startswith(a):
+            return b + slot[len(a):]
+    return slot
+
+
+#: The mirror permutation of the slots.
+SLOT_TWINS = np.array([POSE_SLOTS.index(_slot_twin(s)) for s in POSE_SLOTS], dtype=np.intp)
 INDEX_JOINTS = "paper"
 INDEX_ROOT = "heading-free"
 POSE_ROLES: tuple[str, ...] = ROLE_JOINT_SETS[INDEX_JOINTS]
@@ -39,15 +86,74 @@ def role_states(clip, roles=POSE_ROLES, root: str = INDEX_ROOT) -> np.ndarray:
     return out
 
 
+def _rest_direction(slot: str) -> np.ndarray:
+    kind = slot.split("_", 1)[1] if slot.startswith(("left_", "right_")) else slot
+    d = np.array(_REST_DIRECTIONS[kind], dtype=float)
+    return d * np.array([-1.0, 1, 1]) if slot.startswith("right_") else d
+
+
+def _swing(c: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Shortest rotations taking unit c (3,) to unit d (N, 3): (N, 4). Opposite
+    directions turn about an axis perpendicular to c, chosen in the sagittal
+    plane where possible so the mirror keeps it."""
+    w = 1.0 + d @ c
+    v = np.cross(np.broadcast_to(c, d.shape), d)
+    q = np.concatenate([w[:, None], v], axis=1)
+    flat = w < 1e-9
+    if np.any(flat):
+        axis = np.cross(c, [1.0, 0, 0]) if abs(c[0]) < 0.9 else np.cross(c, [0, 1.0, 0])
+        q[flat] = np.concatenate([[0.0], axis / np.linalg.norm(axis)])
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n > 1e-12, n, 1.0)
+
+
+def _frame(left: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) with columns left, up, forward from two
+    directions (up orthogonalised to left)."""
+    left = _unit(left)
+    up = _unit(up - np.sum(up * left, axis=1, keepdims=True) * left)
+    return np.stack([left, up, np.cross(left, up)], axis=-1)
+
+
+def direction_states(clip) -> np.ndarray:
+    """The clip's poses on the common footing (module docstring), every frame:
+    (N, len(POSE_SLOTS), 4) float64; slots the rig cannot fill are the identity."""
+    sk = clip.skeleton
+    centres = joint_centres(sk, clip.positions)
+    have = lambda *roles: all(r in sk.roles for r in roles)  # noqa: E731
+    at = lambda role: centres[:, sk.index[sk.roles[role]]]  # noqa: E731
+    out = np.zeros((clip.frames, len(POSE_SLOTS), 4))
+    out[..., 0] = 1.0
+    if not have("left_hip", "right_hip", "root", "chest"):
+        return out
+    pelvis = _frame(at("left_hip") - at("right_hip"), at("chest") - at("root"))
+    q_pelvis = matrix_to_quaternion(pelvis)
+    heading = heading_twist(q_pelvis)
+    out[:, 0] = canonical_sign(remove_heading(q_pelvis))
+    to_body = quaternion_to_matrix(quaternion_conjugate(heading))  # world -> heading frame
+    if have("left_shoulder", "right_shoulder", "neck"):
+        chest = _frame(at("left_shoulder") - at("right_shoulder"), at("neck") - at("chest"))
+        out[:, 1] = canonical_sign(matrix_to_quaternion(to_body @ chest))
+    for k, (slot, a, b) in enumerate(_SEGMENTS, start=2):
+        if have(a, b):
+            d = _unit(np.einsum("nij,nj->ni", to_body, at(b) - at(a)))
+            out[:, k] = canonical_sign(_swing(_rest_direction(slot), d))
+    return out
+
+
 def pose_frames(clip) -> np.ndarray:
     """The clip frames the index samples. -> (M,) int."""
     return analysis_frames(clip.frames, clip.fps, ANALYSIS_FPS)
 
 
 def pose_states(clip) -> np.ndarray:
-    """What the pose index stores of a clip: role-slot states at the analysis
-    frames, float32. -> (M, len(POSE_ROLES), 4)."""
-    return role_states(clip)[pose_frames(clip)].astype(np.float32)
+    """What the pose index stores of a clip: its poses on the common footing at
+    the analysis frames, float32. -> (M, len(POSE_SLOTS), 4)."""
+    return direction_states(clip)[pose_frames(clip)].astype(np.float32)
 
 
 def clip_analysis(clip) -> dict:

@@ -166,11 +166,36 @@ class Skeleton:
 
     @cached_property
     def height(self) -> float:
-        """Rest height in metres along the up axis (Y in the model)."""
+        """Stature in metres: the rest pose's extent along Y when it stands upright
+        (Acclaim, most BVH rigs), else the length along the bones from the head's
+        tip through the root to the lowest foot tip (a rig whose zero pose lies
+        down or bends, as Bandai-Namco's does)."""
         rest = self.rest_positions
         tips = rest + np.where(np.any(self.end_sites != 0, axis=1)[:, None], self.end_sites, 0)
         ys = np.concatenate([rest[:, 1], tips[:, 1]])
-        return float(ys.max() - ys.min())
+        upright = float(ys.max() - ys.min())
+        along = self._stature_along_bones()
+        return upright if along is None or upright >= 0.8 * along else along
+
+    def _stature_along_bones(self) -> float | None:
+        head = self.roles.get("head")
+        feet = [self.roles[r] for r in ("left_toes", "left_ankle", "right_toes", "right_ankle")
+                if r in self.roles]
+        if head is None or not feet:
+            return None
+        def to_root(k: int) -> float:
+            total = 0.0
+            while k > 0:
+                total += float(np.linalg.norm(self.offsets[k]))
+                k = self.parents[k]
+            return total
+        def tip(k: int) -> float:
+            return float(np.linalg.norm(self.end_sites[k])) if self.offset_frame == "parent" else 0.0
+        root = self.index.get(self.roles.get("root", self.names[0]), 0)
+        base = to_root(root)
+        h = self.index[head]
+        foot = max(to_root(self.index[f]) + tip(self.index[f]) for f in feet)
+        return (to_root(h) - base + tip(h)) + (foot - base)
 
     # ---- left / right ----------------------------------------------------
     @property

@@ -89,7 +89,8 @@ def guess_up(skeleton: Skeleton, motion: Motion) -> str:
     from ..kinematics import forward_kinematics
     pos = forward_kinematics(skeleton, q, root_translation(skeleton, values, motion.layout),
                              joint_translations(skeleton, values, motion.layout))
-    extent = np.median(pos.max(axis=1) - pos.min(axis=1), axis=0)
+    body = pos[:, 1:] if pos.shape[1] > 2 else pos  # a file root is often a marker on the floor
+    extent = np.median(body.max(axis=1) - body.min(axis=1), axis=0)
     return "z" if extent[2] > 1.3 * extent[1] else "y"
 
 
