@@ -6,7 +6,7 @@ assume a well-formed file (they validate nothing).
 """
 from __future__ import annotations
 
-import math
+from plain_reader import _mul, _rot
 
 POSITION_AXIS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
 
@@ -52,20 +52,6 @@ def plain_parse_bvh(text):
 
 
 # ---- forward kinematics -----------------------------------------------------------
-def _rotation(axis, degrees):
-    a = math.radians(degrees)
-    c, s = math.cos(a), math.sin(a)
-    if axis == "X":
-        return [[1, 0, 0], [0, c, -s], [0, s, c]]
-    if axis == "Y":
-        return [[c, 0, s], [0, 1, 0], [-s, 0, c]]
-    return [[c, -s, 0], [s, c, 0], [0, 0, 1]]
-
-
-def _mul(a, b):
-    return [[sum(a[i][k] * b[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
-
-
 def _apply(m, v):
     return [sum(m[i][k] * v[k] for k in range(3)) for i in range(3)]
 
@@ -83,7 +69,7 @@ def plain_local(joint, values):
         if channel in POSITION_AXIS:
             translation[POSITION_AXIS[channel]] = value
         else:
-            rotation = _mul(rotation, _rotation(channel[0], value))
+            rotation = _mul(rotation, _rot(channel[0].lower(), value))
     return rotation, translation
 
 

@@ -194,7 +194,8 @@ def first_frames(data: bytes, keep: int) -> bytes:
     head, _, body = data.partition(b"\nFrame Time:")
     time_line, _, frames = body.partition(b"\n")
     head = head[:head.rindex(b"Frames:")] + b"Frames: %d" % keep
-    return head + b"\nFrame Time:" + time_line + b"\n" + b"\n".join(frames.split(b"\n")[:keep]) + b"\n"
+    kept = b"\n".join(frames.split(b"\n")[:keep])
+    return head + b"\nFrame Time:" + time_line + b"\n" + kept + b"\n"
 
 
 def bvh_token_mutations(data: bytes, rng: random.Random, count: int = 40) -> list[bytes]:
@@ -247,20 +248,23 @@ def test_random_edits_of_a_real_bvh(data):
     at = data.draw(st.integers(0, len(source)))
     cut = data.draw(st.integers(0, 200))
     junk = data.draw(st.one_of(st.binary(max_size=64),
-                               st.sampled_from(NAN_SPELLINGS + NUMBERS + BVH_KEYWORDS).map(str.encode),
+                               st.sampled_from(NAN_SPELLINGS + NUMBERS + BVH_KEYWORDS)
+                               .map(str.encode),
                                st.text(max_size=32).map(lambda t: t.encode("utf-8"))))
     check_result(read_or_refuse("bvh", source[:at] + junk + source[at + cut:]))
 
 
 def test_pathological_bvh_inputs_are_refused_quickly_and_in_bounded_memory():
-    head = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xrotation Yrotation Zrotation\n}\nMOTION\n"
+    head = ("HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xrotation Yrotation Zrotation\n}\n"
+            "MOTION\n")
     deep = ("HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 0\n"
             + "".join(f"JOINT j{k}\n{{\nOFFSET 0 0 0\nCHANNELS 0\n" for k in range(30_000)))
     cases = {
         "endless frame line": head + "Frames: 1\nFrame Time: 1\n" + "1 " * 3_000_000,
         "endless joint name": "HIERARCHY\nROOT " + "r" * 5_000_000,
         "a vast Frames: count": head + "Frames: 10000000000000000\nFrame Time: 1\n1 2 3\n",
-        "a million frame lines too many": head + "Frames: 1\nFrame Time: 1\n" + "1 2 3\n" * 1_000_000,
+        "a million frame lines too many": (head + "Frames: 1\nFrame Time: 1\n"
+                                           + "1 2 3\n" * 1_000_000),
         "only newlines": "\n" * 2_000_000,
         "30,000 nested joints, never closed": deep,
     }

@@ -375,7 +375,8 @@ def test_non_utf8_text_is_refused_with_its_line():
     words = raw[699].split()
     words[3] = b"\xff\xfe"
     raw[699] = b" ".join(words)
-    with pytest.raises(BvhError, match="frame 27, RL_BoneRoot Zrotation: .* is not a number") as info:
+    with pytest.raises(BvhError,
+                       match="frame 27, RL_BoneRoot Zrotation: .* is not a number") as info:
         parse_bvh(b"\n".join(raw))
     assert info.value.line == 700
 

@@ -24,13 +24,14 @@ DOES_NOT_FIT = 1
 def scan_bvh_frames(buf, n_frames, n_channels, max_slow, pow10):  # pragma: no cover - compiled
     """Scan frame lines of exactly n_channels numbers each, n_frames of them.
 
-    buf: (n,) uint8, the bytes after the ``Frame Time`` line. Blank lines are
-    skipped. Returns (status, values, slow_at, n_slow): values is
-    (n_frames·n_channels,) float64 in file order; a token off the fast path is
-    NaN there and its byte offset is in slow_at[:n_slow], in file order.
-    status is DOES_NOT_FIT when a line holds another count of tokens, when
-    there are more or fewer frame lines than n_frames, or when more than
-    max_slow tokens are off the fast path.
+    buf: (n,) uint8, the bytes after the ``Frame Time`` line, holding no control
+    byte but tab, LF and CR (the reader refuses the others first), so every byte
+    up to 32 separates tokens and only LF ends a line. Blank lines are skipped.
+    Returns (status, values, slow_at, n_slow): values is (n_frames·n_channels,)
+    float64 in file order; a token off the fast path is NaN there and its byte
+    offset is in slow_at[:n_slow], in file order. status is DOES_NOT_FIT when a
+    line holds another count of tokens, when there are more or fewer frame lines
+    than n_frames, or when more than max_slow tokens are off the fast path.
     """
     n = buf.shape[0]
     values = np.empty(n_frames * n_channels, np.float64)
@@ -50,14 +51,12 @@ def scan_bvh_frames(buf, n_frames, n_channels, max_slow, pow10):  # pragma: no c
                 on_line = 0
             i += 1
             continue
-        if c == 32 or c == 9 or c == 13 or c == 11 or c == 12:
+        if c <= 32:
             i += 1
             continue
         t0 = i
-        while i < n:
-            c = buf[i]
-            if c == 32 or c == 10 or c == 9 or c == 13 or c == 11 or c == 12:
-                break
+        i += 1
+        while i < n and buf[i] > 32:
             i += 1
         if frame >= n_frames or on_line >= n_channels:
             return DOES_NOT_FIT, values, slow_at, n_slow

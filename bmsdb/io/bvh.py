@@ -47,7 +47,7 @@ class BvhJoint:
     name: str
     parent: int                                  # index into joints, -1 for the ROOT
     offset: tuple[float, float, float]           # OFFSET in file units
-    channels: tuple[str, ...]                    # as written, e.g. ("Zrotation", "Xrotation", "Yrotation")
+    channels: tuple[str, ...]                    # as written, e.g. ("Zrotation", "Xrotation")
     end_site: tuple[float, float, float] | None  # OFFSET of its End Site, if any
     line: int = field(compare=False)             # 1-based line of its ROOT/JOINT keyword
 
@@ -182,7 +182,8 @@ class _Header:
             if got is None:
                 if stack or waiting:
                     block = waiting or stack[-1]
-                    raise self.error(f"the file ends inside {block['what']} (line {block['line']}): "
+                    raise self.error(f"the file ends inside {block['what']} "
+                                     f"(line {block['line']}): "
                                      "a '}' is missing and there is no MOTION section")
                 raise self.error("no MOTION section: the file ends after the HIERARCHY")
             start, text, tokens = got
