@@ -16,7 +16,9 @@ average. So the pose index holds, per frame, :data:`POSE_SLOTS`:
   shoulder→elbow, elbow→wrist): the segment's direction in the pelvis's heading
   frame, as the shortest rotation from its direction in a T-pose.
 
-Joint centres come from the roles (an Acclaim bone starts at its parent's end).
+Joint centres come from the roles (an Acclaim bone starts at its parent's end),
+posed on the skeleton made left/right symmetric (so a mirrored copy is exactly
+the mirror, whatever the rig's own asymmetry).
 Each slot is a unit quaternion, so Z, the chordal embedding and faiss work as
 on joint rotations, and the mirror is the same rule: twins swapped,
 ``(w, x, y, z) → (w, x, −y, −z)``. What this footing assumes: roles are found
@@ -31,7 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import joint_centres, states
+from .kinematics import forward_kinematics, joint_centres, states
 from .rotations import (canonical_sign, heading_twist, matrix_to_quaternion,
                         quaternion_conjugate, quaternion_to_matrix, remove_heading)
 from .motifs import analysis_frames
@@ -123,7 +125,11 @@ def direction_states(clip) -> np.ndarray:
     """The clip's poses on the common footing (module docstring), every frame:
     (N, len(POSE_SLOTS), 4) float64; slots the rig cannot fill are the identity."""
     sk = clip.skeleton
-    centres = joint_centres(sk, clip.positions)
+    # on the skeleton made left/right symmetric, so that a mirrored copy's poses
+    # are the mirror of the original's exactly, whatever the rig's own asymmetry
+    symmetric = sk.symmetrized()
+    centres = joint_centres(symmetric, forward_kinematics(symmetric, clip.quaternions,
+                                                          clip.translation))
     have = lambda *roles: all(r in sk.roles for r in roles)  # noqa: E731
     at = lambda role: centres[:, sk.index[sk.roles[role]]]  # noqa: E731
     out = np.zeros((clip.frames, len(POSE_SLOTS), 4))

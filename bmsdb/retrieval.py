@@ -10,7 +10,7 @@ import numpy as np
 from .archive import Archive, load_clip
 from .errors import ParameterError, StoreError
 from .motifs import MOTIFS, analyse_clip
-from .poses import role_states
+from .poses import direction_states
 from .query import DEFAULT_MAX_DEG, Hit, make_phrase, search_phrase
 from .store.models import Clip as ClipRow
 from .store.models import Segment
@@ -28,7 +28,7 @@ def phrase_query(archive, clip: str, start: int, end: int, *, reflected=False, r
         row = archive.catalogue.clip_by_name(session, clip)
         own = None if row is None else row.id
     source = archive.load_clip(clip) if own is not None else load_clip(clip, fps=fps)
-    states = role_states(source)
+    states = direction_states(source)
     phrase = make_phrase(states, source.fps, start, end, index.twins, reflected=reflected,
                          reversed=reversed, tempo=tempo, max_deg=max_deg, top=top, own_clip=own)
     return search_phrase(phrase, index, exact=index.factory == "Flat" if exact is None else exact)

@@ -288,27 +288,32 @@ class Skeleton:
         return Skeleton(**fields)
 
     def symmetrized(self) -> "Skeleton":
-        """A left/right-symmetric copy: each twin of a left-listed joint becomes its
-        mirror (offset, end site, channel frame, channels), each unpaired joint loses
-        what breaks its own symmetry. On it, forward kinematics of the mirrored
-        motion equals the mirrored positions exactly. Needs the world-plane
-        reflection S on every joint (Acclaim, symmetric BVH rigs)."""
+        """A left/right-symmetric copy: each twin of an earlier joint becomes its
+        mirror (offset, end site; with the reflection S also its channel frame and
+        channels), each unpaired joint loses what breaks its own symmetry. On it,
+        forward kinematics of the mirrored motion equals the mirrored positions
+        exactly, on any rig (the mirror condition ``M·offset = offset_twin``)."""
         s = WORLD_SAGITTAL
-        if not np.allclose(self.reflections, s):
-            raise ParameterError("symmetrized() needs the reflection S on every joint")
+        plain_s = np.allclose(self.reflections, s)
         offsets, ends = self.offsets.copy(), self.end_sites.copy()
         axes, channels, orders = self.axes.copy(), list(self.channels), list(self.rotation_orders)
+        own = self.offset_frame == "own"
         for k, t in enumerate(self.twins):
+            m = self.reflections[k] if own else self._parent_reflection(k)
             if t == k:
-                offsets[k] = (offsets[k] + s @ offsets[k]) / 2
-                if k > 0 and np.linalg.norm(self.offsets[k]) > 0 and np.linalg.norm(offsets[k]) > 0:
-                    offsets[k] *= np.linalg.norm(self.offsets[k]) / np.linalg.norm(offsets[k])
-                ends[k] = (ends[k] + s @ ends[k]) / 2
-                axes[k] = _symmetric_frame(axes[k])
+                sym = (offsets[k] + m @ offsets[k]) / 2
+                if k > 0 and np.linalg.norm(sym) > 0:
+                    sym *= np.linalg.norm(offsets[k]) / np.linalg.norm(sym)
+                offsets[k] = sym
+                ends[k] = (ends[k] + self.reflections[k] @ ends[k]) / 2
+                if plain_s:
+                    axes[k] = _symmetric_frame(axes[k])
             elif k > t:  # the later of the two becomes the mirror of the earlier
-                offsets[k], ends[k] = s @ offsets[t], s @ ends[t]
-                axes[k] = s @ axes[t] @ s
-                channels[k], orders[k] = channels[t], orders[t]
+                m_t = self.reflections[t] if own else self._parent_reflection(t)
+                offsets[k], ends[k] = m_t @ offsets[t], self.reflections[t] @ ends[t]
+                if plain_s:
+                    axes[k] = s @ axes[t] @ s
+                    channels[k], orders[k] = channels[t], orders[t]
         return self.replace(name=self.name + "-symmetrized", offsets=offsets, end_sites=ends,
                             axes=axes, channels=tuple(channels), rotation_orders=tuple(orders),
                             source=None)

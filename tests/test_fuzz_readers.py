@@ -75,7 +75,7 @@ def read_or_refuse(kind: str, data: bytes, skeleton=None):
 
 
 def check_result(result):
-    if isinstance(result, bmsdb.io.Motion):
+    if isinstance(result, bmsdb.Motion):
         assert np.isfinite(result.values).all()
         assert result.values.ndim == 2 and result.frames >= 1
     if isinstance(result, BvhDocument):

@@ -18,14 +18,14 @@ import numpy as np
 
 from ..errors import FormatVersionError, StoreError
 from ..motifs import DESCRIPTOR_SIZE
-from ..poses import POSE_ROLES, POSE_TWINS
+from ..poses import POSE_SLOTS, SLOT_TWINS
 from ..store.catalogue import checksum_of
 from ..store.motif_rows import payloads, segment_ids, stored_descriptors
 from .descriptors import DescriptorIndex
 from .pose import PoseIndex, choose_factory
 
 Progress = Callable[[int, int, str], None]
-#: states of a catalogue row: (M, len(POSE_ROLES), 4) float32
+#: pose states of a catalogue row: (M, len(POSE_SLOTS), 4) float32
 StatesOf = Callable[[object], np.ndarray]
 DESCRIPTOR_KINDS = ("segments", "clips")
 
@@ -108,7 +108,7 @@ def _rebuild(folder, catalogue, states_of, progress, factory, known=None) -> Non
 def _new_pose_index(folder, samples: list, factory: str | None) -> PoseIndex:
     from ..spectra.metrics import embed
     total = sum(s.shape[0] for s in samples)
-    pose = PoseIndex(folder, factory or choose_factory(total), POSE_ROLES, POSE_TWINS)
+    pose = PoseIndex(folder, factory or choose_factory(total), POSE_SLOTS, SLOT_TWINS)
     if not pose.trained:
         sample = np.concatenate(samples)
         pick = np.random.default_rng(0).choice(sample.shape[0], min(sample.shape[0], 100_000),
