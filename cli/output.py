@@ -4,11 +4,15 @@ from __future__ import annotations
 import json
 import sys
 
-from bmsdb.plain import to_plain
+import typer
+
+#: The ``--json`` option of the commands that print a result.
+JSON_OPTION = typer.Option(False, "--json", help="Print JSON.")
 
 
 def print_json(data) -> None:
     """One JSON document on stdout (NaN/inf become null)."""
+    from bmsdb.plain import to_plain   # numpy: imported by the commands that have arrays
     sys.stdout.write(json.dumps(to_plain(data, nan_as_none=True), indent=2, ensure_ascii=False) + "\n")
 
 

@@ -1,38 +1,39 @@
-"""A progress bar on stderr for long library work (the library takes a callback)."""
+"""Progress of long library work on stderr, drawn by ``rich.progress`` (the
+library takes a ``progress(done, total, item)`` callback and never prints)."""
 from __future__ import annotations
 
 import sys
-import time
 from contextlib import contextmanager
 
 
 @contextmanager
 def progress_bar(label: str, quiet: bool = False, stream=None):
-    """Yields ``progress(done, total, item)``; draws ``label [####    ] 3/10 item``
-    on stderr when it is a terminal (one line per 10% otherwise), nothing if quiet."""
+    """Yields ``progress(done, total, item)``: a bar with count, rate, elapsed
+    and remaining time, and the current item, on ``stream`` (stderr) when it is
+    a terminal; nothing when it is not (a pipe, a log file) or when ``quiet``."""
     stream = stream or sys.stderr
-    tty = hasattr(stream, "isatty") and stream.isatty()
-    state = {"last": -1, "started": time.monotonic(), "drawn": False}
+    if quiet or not (hasattr(stream, "isatty") and stream.isatty()):
+        yield _ignore
+        return
+    # imported here: rich.progress takes a tenth of a second, and a pipe needs none of it
+    from rich.console import Console
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
 
-    def progress(done: int, total: int, item: str = "") -> None:
-        if quiet or total <= 0:
-            return
-        if tty:
-            width = 30
-            filled = int(width * done / total)
-            stream.write(f"\r{label} [{'#' * filled}{' ' * (width - filled)}] {done}/{total} "
-                         f"{str(item)[:30]:<30}")
-            stream.flush()
-            state["drawn"] = True
-        else:
-            tenth = int(10 * done / total)
-            if tenth != state["last"]:
-                state["last"] = tenth
-                stream.write(f"{label}: {done}/{total}\n")
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
+               TextColumn("left"), TimeRemainingColumn(),
+               TextColumn("{task.fields[item]}", style="dim"))
+    with Progress(*columns, console=Console(file=stream), transient=False) as bar:
+        task = bar.add_task(label, total=None, rate="", item="")
 
-    try:
+        def progress(done: int, total: int, item: str = "") -> None:
+            bar.update(task, completed=done, total=max(total, 1), item=str(item)[:40])
+            speed = bar.tasks[0].speed   # items per second over rich's recent window
+            bar.update(task, rate=f"{speed:.3g}/s" if speed else "")
+
         yield progress
-    finally:
-        if state["drawn"]:
-            stream.write(f"\r{label}: done in {time.monotonic() - state['started']:.1f} s"
-                         f"{' ' * 50}\n")
+
+
+def _ignore(done: int, total: int, item: str = "") -> None:
+    """The progress callback when nothing is drawn."""

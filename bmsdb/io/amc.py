@@ -8,7 +8,9 @@ Reading has two paths with one result: a compiled scan for the common case
 (every frame lists the same bones in the same order, as CMU files do), checked
 for structure with array operations, and a plain line-by-line parser that takes
 any bone order and finds the exact line of any error. Whenever the fast path
-sees anything unusual it hands over to the plain one.
+sees anything unusual it hands over to the plain one. Files smaller than
+:data:`FAST_SCAN_MIN_BYTES` are read by the plain parser alone: it reads them
+in less time than importing numba takes (so ``bmsdb info`` starts at once).
 """
 from __future__ import annotations
 
@@ -23,6 +25,9 @@ from ..skeleton import Skeleton
 from ._text import decode_text, first_control_byte, read_bytes
 
 _HEADER_FLAGS = {":fully-specified", ":degrees", ":radians"}
+#: read_amc scans files of this size and more with the compiled scanner (the
+#: plain parser reads 1 MB in about 0.1 s; importing numba takes 0.3-0.5 s).
+FAST_SCAN_MIN_BYTES = 1 << 20
 
 
 def channel_layout(skeleton: Skeleton) -> tuple[tuple[str, tuple[str, ...]], ...]:
@@ -60,11 +65,14 @@ class Motion:
 def read_amc(path, skeleton: Skeleton) -> Motion:
     """Read an AMC file against its skeleton; :class:`AmcError` names file and line."""
     path = os.fspath(path)
-    return parse_amc(read_bytes(path, "AMC", AmcError), skeleton, path=path)
+    data = read_bytes(path, "AMC", AmcError)
+    return parse_amc(data, skeleton, path=path, fast=len(data) >= FAST_SCAN_MIN_BYTES)
 
 
-def parse_amc(data: bytes | str, skeleton: Skeleton, path: str = "<amc>") -> Motion:
-    """Parse AMC bytes (or text). ``path`` is only used in error messages."""
+def parse_amc(data: bytes | str, skeleton: Skeleton, path: str = "<amc>",
+              fast: bool = True) -> Motion:
+    """Parse AMC bytes (or text). ``path`` is only used in error messages;
+    ``fast=False`` skips the compiled scan (same result)."""
     if isinstance(data, str):
         data = data.encode("utf-8")
     bad = first_control_byte(data)
@@ -72,7 +80,7 @@ def parse_amc(data: bytes | str, skeleton: Skeleton, path: str = "<amc>") -> Mot
         decode_text(data, path, "AMC", AmcError)  # raises with the line
     header, body_offset, body_line = _parse_header(data, path)
     layout = channel_layout(skeleton)
-    motion = _fast_body(data, body_offset, body_line, layout, path)
+    motion = _fast_body(data, body_offset, body_line, layout, path) if fast else None
     if motion is None:
         text = decode_text(data[body_offset:], path, "AMC", AmcError)
         motion = _plain_body(text, body_line, layout, skeleton, path)

@@ -1,35 +1,23 @@
-"""The archive commands: init, ingest, ls, show, rm, export, check.
+"""The archive commands: ingest, ls, show, rm, export, check (``init`` is in
+:mod:`.init`, as its help needs the clip file's storage kinds).
 
 Each parses its options, calls one :class:`bmsdb.archive.Archive` method and
-renders the result as a table (people) or ``--json`` (scripts).
+renders the result as a table (people) or ``--json`` (scripts). The library is
+imported when a command runs, so that ``bmsdb ls`` starts quickly.
 """
 from __future__ import annotations
 
-import sys
 from contextlib import contextmanager
 from typing import List, Optional
 
-import click
 import typer
 
-from bmsdb.archive import Archive
-from bmsdb.errors import BmsdbError, IntegrityError, ParameterError
-from bmsdb.store.hdf5 import QUATERNION_STORAGE
-
 from ..main import store_of
-from ..output import print_fields, print_json, print_table
-
-JSON_OPTION = typer.Option(False, "--json", help="Print JSON.")
-
-
-class IngestFailed(BmsdbError):
-    """Some files of an ingest failed (each was listed on stderr)."""
-
-    exit_code = 1
+from ..output import JSON_OPTION, print_fields, print_json, print_table
+from ..progress import progress_bar
 
 
 def register(app: typer.Typer) -> None:
-    app.command("init")(init)
     app.command("ingest")(ingest)
     app.command("ls")(ls)
     app.command("show")(show)
@@ -38,22 +26,9 @@ def register(app: typer.Typer) -> None:
     app.command("check")(check)
 
 
-def init(ctx: typer.Context,
-         db: Optional[str] = typer.Option(
-             None, "--db", help="Catalogue database URL, e.g. postgresql://user@host/db "
-                                "(default: SQLite inside the archive folder)."),
-         quaternions: str = typer.Option(
-             "float64", "--quaternions",
-             help=f"How clip files keep quaternions: {', '.join(QUATERNION_STORAGE)} "
-                  "(none: recomputed exactly from the AMC values; smallest archive)."),
-         json: bool = JSON_OPTION):
-    """Create the archive (--store DIR, default ./bmsdb-archive) and migrate its catalogue."""
-    with Archive.init(store_of(ctx), db_url=db, quaternions=quaternions) as archive:
-        info = archive.info()
-    if json:
-        print_json(info)
-    else:
-        print_fields(list(info.items()))
+def _open(ctx: typer.Context):
+    from bmsdb.archive import Archive
+    return Archive.open(store_of(ctx))
 
 
 def ingest(ctx: typer.Context,
@@ -72,8 +47,8 @@ def ingest(ctx: typer.Context,
                                        "file leaves the archive as it was."),
            json: bool = JSON_OPTION):
     """Ingest AMC clips into the archive; exit 1 when any file failed."""
-    with Archive.open(store_of(ctx)) as archive, _dask_executor(dask) as (executor, slots), \
-            _progress_bar("ingest") as progress:
+    with _open(ctx) as archive, _dask_executor(dask) as (executor, slots), \
+            progress_bar("ingest", quiet=json) as progress:
         report = archive.ingest(paths, asf=asf, fps=fps, meta=meta,
                                 workers=slots or workers, executor=executor, strict=strict,
                                 progress=progress)
@@ -91,8 +66,9 @@ def ingest(ctx: typer.Context,
             summary += "; --strict: nothing was ingested"
         typer.echo(summary)
     if not report.ok:
-        raise IngestFailed(f"{len(report.failed)} of {report.files} files failed"
-                           + ("; --strict: nothing was ingested" if not report.committed else ""))
+        from bmsdb.errors import BmsdbError   # exit 1: some files failed, each listed above
+        raise BmsdbError(f"{len(report.failed)} of {report.files} files failed"
+                         + ("; --strict: nothing was ingested" if not report.committed else ""))
 
 
 def ls(ctx: typer.Context,
@@ -104,7 +80,7 @@ def ls(ctx: typer.Context,
                                                 "with the segments that have it."),
        json: bool = JSON_OPTION):
     """List the clips in the archive."""
-    with Archive.open(store_of(ctx)) as archive:
+    with _open(ctx) as archive:
         rows = archive.list_clips(_parse_where(where))
         if motif is not None:
             from bmsdb.retrieval import clips_with_motif
@@ -129,7 +105,7 @@ def ls(ctx: typer.Context,
 def show(ctx: typer.Context, clip: str = typer.Argument(..., help="Clip name."),
          json: bool = JSON_OPTION):
     """Everything the archive knows about one clip."""
-    with Archive.open(store_of(ctx)) as archive:
+    with _open(ctx) as archive:
         info = archive.describe(clip)
     if json:
         print_json(info)
@@ -143,7 +119,7 @@ def show(ctx: typer.Context, clip: str = typer.Argument(..., help="Clip name."),
 
 def rm(ctx: typer.Context, clip: str = typer.Argument(..., help="Clip name.")):
     """Remove a clip from the archive (its row and its HDF5 file)."""
-    with Archive.open(store_of(ctx)) as archive:
+    with _open(ctx) as archive:
         done = archive.remove(clip)
     typer.echo(f"removed {done['clip']} (id {done['id']}, {done['h5_path']})", err=True)
 
@@ -152,7 +128,7 @@ def export(ctx: typer.Context, clip: str = typer.Argument(..., help="Clip name."
            out: str = typer.Option(..., "-o", "--out", help="AMC file to write."),
            mirrored: bool = typer.Option(False, "--mirrored", help="Write the mirror image.")):
     """Write an archived clip back out as an AMC file."""
-    with Archive.open(store_of(ctx)) as archive:
+    with _open(ctx) as archive:
         written = archive.export(clip, out, mirrored=mirrored)
     typer.echo(f"wrote {out} ({written.frames} frames of {written.name})", err=True)
 
@@ -162,7 +138,7 @@ def check(ctx: typer.Context,
                                       "and say what was done."),
           json: bool = JSON_OPTION):
     """Check that catalogue and clip files agree; exit 4 when something is left wrong."""
-    with Archive.open(store_of(ctx)) as archive, _progress_bar("check") as progress:
+    with _open(ctx) as archive, progress_bar("check", quiet=json) as progress:
         report = archive.check(repair=repair, progress=progress)
     if json:
         print_json(report.to_dict())
@@ -177,12 +153,14 @@ def check(ctx: typer.Context,
                    + ("; a writer is running, temp files not checked"
                       if report.writer_active else ""))
     if not report.ok:
+        from bmsdb.errors import IntegrityError
         left = sum(not p.repaired for p in report.problems)
         raise IntegrityError(f"the archive is not consistent: {left} problem"
                              f"{'s' * (left != 1)} left (listed above)")
 
 
 def _parse_where(items: list[str]) -> list[tuple[str, str]]:
+    from bmsdb.errors import ParameterError
     pairs = []
     for item in items:
         key, sep, value = item.partition("=")
@@ -198,6 +176,7 @@ def _dask_executor(address: str | None):
     if not address:
         yield None, None
         return
+    from bmsdb.errors import ParameterError
     try:
         from dask.distributed import Client
     except ImportError:
@@ -210,24 +189,3 @@ def _dask_executor(address: str | None):
         yield client.get_executor(), max(1, sum(client.nthreads().values()))
     finally:
         client.close()
-
-
-@contextmanager
-def _progress_bar(label: str):
-    """A progress callback drawing a bar on stderr (just the label when not a terminal)."""
-    state = {"bar": None, "done": 0}
-
-    def progress(done: int, total: int, _item: str) -> None:
-        if not sys.stderr.isatty():
-            return
-        if state["bar"] is None:
-            state["bar"] = click.progressbar(length=total, label=label, file=sys.stderr)
-            state["bar"].__enter__()
-        state["bar"].update(done - state["done"])
-        state["done"] = done
-
-    try:
-        yield progress
-    finally:
-        if state["bar"] is not None:
-            state["bar"].__exit__(None, None, None)

@@ -5,8 +5,6 @@ from typing import Optional
 
 import typer
 
-from bmsdb.clip import clip_summary, load_clip
-
 from ..main import store_of
 from ..output import print_fields, print_json
 
@@ -21,6 +19,7 @@ def register(app: typer.Typer) -> None:
              asf: Optional[str] = ASF_OPTION, fps: Optional[float] = FPS_OPTION,
              json: bool = typer.Option(False, "--json", help="Print JSON.")):
         """Frames, frame rate, duration, joints, skeleton height and bones of a clip."""
+        from bmsdb.clip import clip_summary, load_clip
         summary = clip_summary(load_clip(clip, asf=asf, fps=fps, store=store_of(ctx)))
         if json:
             print_json(summary)
@@ -38,6 +37,7 @@ def register(app: typer.Typer) -> None:
                out: str = typer.Option(..., "-o", "--out", help="AMC file to write."),
                asf: Optional[str] = ASF_OPTION, fps: Optional[float] = FPS_OPTION):
         """Write the mirror image of a clip (left and right swapped) as an AMC file."""
+        from bmsdb.clip import load_clip
         mirrored = load_clip(clip, asf=asf, fps=fps, store=store_of(ctx)).mirrored()
         mirrored.write_amc(out)
         typer.echo(f"wrote {out} ({mirrored.frames} frames, mirror of {clip})", err=True)

@@ -5,8 +5,6 @@ from typing import Optional
 
 import typer
 
-from bmsdb.retrieval import clip_motif_document
-
 from ..main import store_of
 from ..output import print_json, print_table
 
@@ -22,6 +20,7 @@ def register(app: typer.Typer) -> None:
         palindromic repetition, symmetric motion, reflected state / path repetition,
         anti-phase and palindromic anti-phase, each with its interval, partner,
         period and a score in [0, 1]."""
+        from bmsdb.retrieval import clip_motif_document
         doc = clip_motif_document(clip, asf=asf, fps=fps, store=store_of(ctx))
         if json:
             print_json(doc)
