@@ -1,0 +1,157 @@
+"""The CLI imports what a command needs when it runs: ``bmsdb --help``,
+``bmsdb info CLIP`` and ``bmsdb ls`` start without faiss, alembic, numba, the
+web stack (and, but for ``info``, HDF5). Asserted on what each imports, never
+on time (bench/bench_cli.py measures the time).
+
+Also what that rests on: every command is listed in cli.main.COMMANDS under
+the module that defines it; the schema check that does not import alembic
+agrees with alembic; the plain path that small AMC files take reads what the
+compiled scan reads.
+"""
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import bmsdb
+from bmsdb.io.amc import (FAST_SCAN_MIN_BYTES, _fast_body, _parse_header, channel_layout,
+                          parse_amc, read_amc)
+from conftest import FIXTURES, ROOT
+
+#: What none of the three commands may import, and what --help and ls may not either.
+HEAVY = ("faiss", "alembic", "numba", "starlette", "uvicorn")
+HEAVY_BUT_INFO = HEAVY + ("h5py",)
+
+
+def imported(args: list[str], env=None) -> tuple[dict[str, list[str]], subprocess.CompletedProcess]:
+    """Run ``bmsdb ARGS`` under ``python -X importtime``: ({top-level package:
+    the chain of modules that imported it, outermost last}, the finished process)."""
+    done = subprocess.run([sys.executable, "-X", "importtime", "-m", "bmsdb_cli", *args],
+                          cwd=ROOT, capture_output=True, text=True,
+                          env={**os.environ, **(env or {})}, timeout=120)
+    entries = []   # (depth, module) in the order importtime prints them: children first
+    for line in done.stderr.splitlines():
+        found = re.match(r"import time:\s+\d+ \|\s+\d+ \|( *)(\S+)", line)
+        if found:
+            entries.append((len(found.group(1)) // 2, found.group(2)))
+    chains = {}
+    for at, (depth, module) in enumerate(entries):
+        top = module.split(".")[0]
+        if module != top or top in chains:
+            continue
+        chain, level = [module], depth
+        for d, parent in entries[at + 1:]:
+            if d < level:
+                chain.append(parent)
+                level = d
+        chains[top] = chain
+    return chains, done
+
+
+def assert_none_of(forbidden, chains: dict[str, list[str]], what: str) -> None:
+    found = {m: " <- ".join(chains[m]) for m in forbidden if m in chains}
+    assert not found, f"{what} imports {found}"
+
+
+@pytest.fixture(scope="module")
+def small_archive(tmp_path_factory) -> Path:
+    from bmsdb.archive import Archive
+    store = tmp_path_factory.mktemp("startup") / "archive"
+    with Archive.init(store) as archive:
+        assert archive.ingest([FIXTURES / "07_01.amc", FIXTURES / "09_06.amc"]).ok
+    return store
+
+
+def test_help_imports_no_command_and_nothing_heavy():
+    chains, done = imported(["--help"])
+    assert done.returncode == 0, done.stderr[-2000:]
+    from bmsdb_cli.main import COMMANDS
+    assert all(name in done.stdout for name in COMMANDS)
+    assert_none_of(HEAVY_BUT_INFO + ("bmsdb", "numpy", "sqlalchemy"), chains, "bmsdb --help")
+
+
+def test_info_of_an_amc_file_imports_nothing_heavy():
+    chains, done = imported(["info", str(FIXTURES / "07_01.amc")])
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert re.search(r"^frames\s+316$", done.stdout, re.M), done.stdout
+    assert_none_of(HEAVY, chains, "bmsdb info 07_01.amc")
+
+
+@pytest.mark.xfail(strict=True, reason="bmsdb/archive.py imports bmsdb.retrieval (-> query "
+                   "-> spectra -> numba) and bmsdb.store (-> folder -> hdf5 -> h5py) at its "
+                   "top: the integrator's redesign of issue 12 removes these chains")
+def test_ls_imports_nothing_heavy(small_archive):
+    chains, done = imported(["--store", str(small_archive), "ls"])
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "07_01" in done.stdout and "09_06" in done.stdout
+    assert_none_of(HEAVY_BUT_INFO, chains, "bmsdb ls")
+
+
+def test_ls_imports_neither_alembic_faiss_nor_the_web_stack(small_archive):
+    """What the CLI and the store's schema check leave out today, whatever
+    archive.py imports (the test above covers the rest)."""
+    chains, done = imported(["--store", str(small_archive), "ls", "--json"])
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert_none_of(("alembic", "faiss", "starlette", "uvicorn", "PIL", "rich"), chains, "bmsdb ls")
+
+
+def test_every_command_is_listed_under_the_module_that_defines_it():
+    from bmsdb_cli.main import COMMANDS, command_tree
+    tree = command_tree()   # loading raises if a module defines a command not listed
+    assert set(tree.commands) == set(COMMANDS)
+    modules = {p.stem for p in (ROOT / "cli" / "commands").glob("*.py")} - {"__init__"}
+    assert {module for module, _ in COMMANDS.values()} == modules
+    for name, command in tree.commands.items():
+        assert command.name == name and command.short_help == COMMANDS[name][1]
+
+
+def test_a_command_runs_in_process_and_its_help_loads_it(capsys):
+    from bmsdb_cli.main import main
+    assert main(["mirror", "--help"]) == 0
+    assert "--out" in capsys.readouterr().out
+    assert main(["no-such-command"]) == 2
+
+
+def test_schema_check_without_alembic_agrees_with_alembic(tmp_path):
+    from alembic.runtime.migration import MigrationContext
+
+    from bmsdb.errors import StoreError
+    from bmsdb.store import migrate
+    from bmsdb.store.catalogue import make_engine
+    assert migrate.HEAD_REVISION == migrate.head_revision()
+    engine = make_engine(f"sqlite:///{tmp_path / 'catalogue.sqlite'}")
+    try:
+        def alembic_says():
+            with engine.connect() as conn:
+                return MigrationContext.configure(conn).get_current_revision()
+        assert migrate.current_revision(engine) is None is alembic_says()
+        with pytest.raises(StoreError, match="no schema yet"):
+            migrate.require_current(engine)
+        migrate.upgrade(engine)
+        assert migrate.current_revision(engine) == alembic_says() == migrate.HEAD_REVISION
+        migrate.require_current(engine)
+        migrate.downgrade(engine, "base")
+        assert migrate.current_revision(engine) is None is alembic_says()
+    finally:
+        engine.dispose()
+
+
+@pytest.mark.parametrize("path", sorted(FIXTURES.glob("*.amc")), ids=lambda p: p.stem)
+def test_a_file_read_by_either_path_gives_the_same_motion(path):
+    data = path.read_bytes()
+    skeleton = bmsdb.read_asf(bmsdb.find_asf(path))
+    assert len(data) < FAST_SCAN_MIN_BYTES   # so read_amc takes the plain path
+    _, offset, line = _parse_header(data, str(path))   # and the compiled scan reads it all
+    assert _fast_body(data, offset, line, channel_layout(skeleton), str(path)) is not None
+    plain, fast = read_amc(path, skeleton), parse_amc(data, skeleton, path=str(path), fast=True)
+    assert plain.values.dtype == fast.values.dtype and plain.values.shape == fast.values.shape
+    assert plain.values.tobytes() == fast.values.tobytes()
+    assert (plain.first_frame, plain.angle_unit, plain.layout) == \
+        (fast.first_frame, fast.angle_unit, fast.layout)
+    np.testing.assert_array_equal(plain.values, parse_amc(data, skeleton, fast=False).values)
