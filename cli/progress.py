@@ -21,8 +21,8 @@ def progress_bar(label: str, quiet: bool = False, stream=None):
                                TimeElapsedColumn, TimeRemainingColumn)
 
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-               TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
-               TextColumn("left"), TimeRemainingColumn(),
+               TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TextColumn("elapsed,"),
+               TimeRemainingColumn(), TextColumn("left"),
                TextColumn("{task.fields[item]}", style="dim"))
     with Progress(*columns, console=Console(file=stream), transient=False) as bar:
         task = bar.add_task(label, total=None, rate="", item="")

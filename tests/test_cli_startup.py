@@ -155,3 +155,30 @@ def test_a_file_read_by_either_path_gives_the_same_motion(path):
     assert (plain.first_frame, plain.angle_unit, plain.layout) == \
         (fast.first_frame, fast.angle_unit, fast.layout)
     np.testing.assert_array_equal(plain.values, parse_amc(data, skeleton, fast=False).values)
+
+
+# ---- progress on stderr ---------------------------------------------------------------
+class _Terminal(__import__("io").StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_progress_is_drawn_on_a_terminal_with_rate_and_time_left_and_not_in_a_pipe():
+    import io
+    import time
+
+    from bmsdb_cli.progress import progress_bar
+    piped, terminal = io.StringIO(), _Terminal()
+    for stream in (piped, terminal):
+        with progress_bar("ingest", stream=stream) as progress:
+            for done in range(1, 5):
+                time.sleep(0.01)   # so that a rate can be measured
+                progress(done, 4, f"clip_{done}.amc")
+    assert piped.getvalue() == ""
+    drawn = terminal.getvalue()
+    assert "ingest" in drawn and "4/4" in drawn and "clip_4.amc" in drawn
+    assert "elapsed" in drawn and "left" in drawn and "/s" in drawn
+    quiet = _Terminal()
+    with progress_bar("ingest", quiet=True, stream=quiet) as progress:
+        progress(1, 2, "x")
+    assert quiet.getvalue() == ""

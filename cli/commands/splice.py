@@ -2,7 +2,6 @@
 two clips, motion graphs over many, and random walks through them as AMC."""
 from __future__ import annotations
 
-import sys
 from typing import List, Optional
 
 import typer
@@ -15,6 +14,7 @@ from bmsdb.splice import (DEFAULT_MIN_SEPARATION_S, DEFAULT_THRESHOLD_DEG, DEFAU
 
 from ..main import store_of
 from ..output import print_fields, print_json, print_table
+from ..progress import progress_bar
 
 WINDOW_HELP = (f"Matching (and blending) window in seconds, the whole 2w+1 frames "
                f"(default {DEFAULT_WINDOW_S:.3g}: 41 frames at 120 fps).")
@@ -28,17 +28,6 @@ FPS_HELP = "Frame rate for every clip (default: metadata, else 120)."
 
 def _joints(text: str):
     return [n.strip() for n in text.split(",") if n.strip()] if "," in text else text
-
-
-def _progress():
-    """A one-line progress report on stderr, only when a person is watching."""
-    if not sys.stderr.isatty():
-        return None
-
-    def report(done, total, what):
-        end = "\n" if done == total else ""
-        print(f"\r{done}/{total} {what}"[:100].ljust(100), end=end, file=sys.stderr, flush=True)
-    return report
 
 
 def register(app: typer.Typer) -> None:
@@ -112,10 +101,11 @@ def build(ctx: typer.Context,
     with itself), pieces as nodes, pruned to the largest strongly connected part."""
     if top < 0:
         raise ParameterError(f"--top must be 0 (all) or more, got {top}")
-    graph = build_graph_file(clips or [], out, store=store_of(ctx), fps=fps,
-                             progress=_progress(), mirrored=mirrored, window_s=window,
-                             threshold_deg=threshold, min_separation_s=separation,
-                             top_per_pair=top or None, joints=_joints(joints))
+    with progress_bar("graph", quiet=json) as progress:
+        graph = build_graph_file(clips or [], out, store=store_of(ctx), fps=fps,
+                                 progress=progress, mirrored=mirrored, window_s=window,
+                                 threshold_deg=threshold, min_separation_s=separation,
+                                 top_per_pair=top or None, joints=_joints(joints))
     _render_summary(graph.summary(), json)
     if not json:
         typer.echo(f"wrote {out}", err=True)
