@@ -34,7 +34,8 @@ from sqlalchemy import delete, select
 from sqlalchemy.exc import SQLAlchemyError
 
 from .versions import __version__
-from .clip import Clip, frame_rate_for, read_clip_with_sheet
+from .clip import Clip, frame_rate_for
+from .resolve import load_clip  # noqa: F401  (bmsdb.archive.load_clip, as before)
 from .errors import BmsdbError, NotFoundError, ParameterError, ParseError, StoreError
 from .io._text import read_bytes
 from .io.formats import motion_suffixes, read_source
@@ -700,24 +701,6 @@ class Archive:
         name = clip.name if isinstance(clip, Clip) else clip
         with ClipFile(self.clip_path(name)) as f:
             return f.derived(kind, params)
-
-
-def load_clip(ref, *, asf=None, fps: float | None = None, meta=None, store=None,
-              **options) -> Clip:
-    """A clip from a motion file, or else by name from the archive at ``store``:
-    the one place a CLIP argument is resolved. A file wins when it exists (or
-    names a motion format); without ``fps`` or ``meta``, a metadata sheet beside
-    the file gives the frame rate; ``fps`` overrides an archive clip's too."""
-    path = os.fspath(ref)
-    if os.path.exists(path) or Path(path).suffix.lower() in motion_suffixes() or store is None:
-        return read_clip_with_sheet(path, asf=asf, fps=fps, meta=meta, **options)
-    if not Archive.exists(store):
-        raise NotFoundError(f"no motion file {path!r}, and no archive at {store!r} to look it up in")
-    with Archive.open(store) as archive:
-        clip = archive.load_clip(path)
-    if fps is not None:
-        clip.fps = float(fps)
-    return clip
 
 
 def _clip_dict(row: ClipRow) -> dict:

@@ -11,7 +11,7 @@ from sqlalchemy import delete
 
 import bmsdb
 from bmsdb.archive import Archive
-from bmsdb.archive import load_clip
+from bmsdb.resolve import load_clip
 from bmsdb.errors import FormatVersionError, NotFoundError, ParameterError, StoreError
 from bmsdb.store.models import Clip as ClipRow
 from test_archive_support import (FIXTURE_CLIPS, SHEET, copy_fixtures, db_url,  # noqa: F401

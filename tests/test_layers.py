@@ -25,7 +25,8 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
                   "bmsdb.poses")),
     ("store and index", ("bmsdb.store", "bmsdb.index")),
     ("search", ("bmsdb.query",)),
-    ("archive", ("bmsdb.archive", "bmsdb.retrieval", "bmsdb.graphs", "bmsdb.discovery",
+    ("archive", ("bmsdb.archive", "bmsdb.resolve", "bmsdb.retrieval", "bmsdb.graphs",
+                 "bmsdb.discovery",
                  "bmsdb.live")),
     ("fronts", ("bmsdb.web",)),
 ]

@@ -78,7 +78,7 @@ def _clip_fps(archive, clip) -> float:
         row = archive.catalogue.clip_by_name(session, clip)
         if row is not None:
             return row.fps
-    from bmsdb.archive import load_clip
+    from bmsdb.resolve import load_clip
     return load_clip(clip).fps
 
 
@@ -150,7 +150,7 @@ def register(app: typer.Typer) -> None:
               json: bool = typer.Option(False, "--json", help="Print a JSON summary.")):
         """The bilateral cross-spectrum of two clips: Z_AB red, Z*_AB (A against the
         mirror of B) cyan; picture and, with --npz, the numbers."""
-        from bmsdb.archive import load_clip
+        from bmsdb.resolve import load_clip
         from bmsdb.picture import clip_picture, spectra_picture
         from bmsdb.spectra import clip_spectra
         store = store_of(ctx)
