@@ -42,9 +42,7 @@ from .io.formats import motion_suffixes, read_source
 from .io.metadata import ID_COLUMNS, read_metadata_sheet
 from .store import migrate
 from .store.catalogue import Catalogue, database_error, describe_url, enable_wal
-from .store.check import CheckReport, Problem, check_archive
 from .store.folder import ArchiveFolder
-from .store.hdf5 import QUATERNION_STORAGE, ClipFile, publish, put_derived, sha256_text, write_clip_file
 from .store.models import Clip as ClipRow
 from .store.motif_rows import analysed_clip_ids, store_motifs
 
@@ -111,6 +109,7 @@ def prepare_clip_file(job: IngestJob) -> dict:
     ``job.temp_path``. Returns plain data (errors too: exceptions do not cross
     processes well)."""
     from .poses import clip_analysis
+    from .store.hdf5 import sha256_text, write_clip_file
     try:
         read = read_source(job.path, **job.options)
         fps = job.fps if job.fps is not None else (read.fps or frame_rate_for(job.name, None, None))
@@ -309,8 +308,8 @@ class Archive:
 
     def _upgrade_if_older(self) -> None:
         current = migrate.current_revision(self.catalogue.engine)
-        if current is None or current == migrate.head_revision() \
-                or current not in migrate.known_revisions() or not self.folder.writable():
+        if current is None or current == migrate.HEAD_REVISION or not self.folder.writable() \
+                or current not in migrate.known_revisions():  # alembic only for an old one
             return
         with self.folder.write_lock("migrate"):
             self._migrate()
@@ -454,6 +453,7 @@ class Archive:
         """Publish the files of ``batch`` and commit their rows in one transaction;
         False (and the batch reported failed) when that failed. Files first: a
         crash in between leaves adoptable files, never rows without files."""
+        from .store.hdf5 import publish
         published: list[Path] = []
         added: list[dict] = []
         try:
@@ -511,6 +511,7 @@ class Archive:
     def load_clip(self, name: str) -> Clip:
         """A clip exactly as ingested (values, quaternions, translation, metadata),
         after checking its file against the catalogue's hash."""
+        from .store.hdf5 import ClipFile
         row = self._row(name)
         path = self.folder.path_of(row.h5_path)
         if not path.is_file():
@@ -538,6 +539,7 @@ class Archive:
                     "h5_path": row.h5_path, "ingested_at": _utc(row.ingested_at).isoformat(),
                     "h5_bytes": path.stat().st_size if path.is_file() else None})
         if path.is_file():
+            from .store.hdf5 import ClipFile
             with ClipFile(path) as f:
                 out.update({"bones": list(f.joint_names), "angle_unit": f.read_motion().angle_unit,
                             "skeleton_format": f.skeleton_format,
@@ -588,6 +590,7 @@ class Archive:
     def check(self, repair: bool = False, progress: Progress | None = None) -> CheckReport:
         """Whether catalogue and files agree (see :mod:`bmsdb.store.check`);
         ``repair`` fixes what is safe and says what it did."""
+        from .store.check import check_archive
         if not repair:
             report = check_archive(self.folder, self.catalogue, repair=False, progress=progress)
             return self._check_derived(report, repair=False)
@@ -601,6 +604,7 @@ class Archive:
         clips and rebuild the index."""
         from .index import maintenance
         from .motifs import analyse_clip
+        from .store.check import Problem
         with self.catalogue.session() as session:
             analysed = analysed_clip_ids(session)
         rows = self.catalogue.list_clips()
@@ -632,6 +636,7 @@ class Archive:
     def _check_index_debris(self, report: CheckReport, repair: bool) -> None:
         """Temp files of an index save that died; deleted under the index lock."""
         from .index import maintenance
+        from .store.check import Problem
         folder = self.index_folder
         if repair:
             with maintenance.index_lock(folder):
@@ -694,10 +699,12 @@ class Archive:
         name = clip.name if isinstance(clip, Clip) else clip
         with self.folder.derived_lock():
             path = self.clip_path(name)
+            from .store.hdf5 import put_derived
             put_derived(path, self.folder.new_temp_path("derived"), kind, params, arrays)
 
     def get_derived(self, clip, kind: str, params: dict) -> dict | None:
         """The arrays stored by :meth:`put_derived` for these parameters, or None."""
+        from .store.hdf5 import ClipFile
         name = clip.name if isinstance(clip, Clip) else clip
         with ClipFile(self.clip_path(name)) as f:
             return f.derived(kind, params)
@@ -724,4 +731,4 @@ def _unlink(path) -> None:
 
 
 __all__ = ["Archive", "IngestReport", "IngestJob", "find_motion_files", "find_amc_files",
-           "prepare_clip_file", "load_clip", "QUATERNION_STORAGE"]
+           "prepare_clip_file", "load_clip"]

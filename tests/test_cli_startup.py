@@ -83,9 +83,6 @@ def test_info_of_an_amc_file_imports_nothing_heavy():
     assert_none_of(HEAVY, chains, "bmsdb info 07_01.amc")
 
 
-@pytest.mark.xfail(strict=True, reason="bmsdb/archive.py imports bmsdb.retrieval (-> query "
-                   "-> spectra -> numba) and bmsdb.store (-> folder -> hdf5 -> h5py) at its "
-                   "top: the integrator's redesign of issue 12 removes these chains")
 def test_ls_imports_nothing_heavy(small_archive):
     chains, done = imported(["--store", str(small_archive), "ls"])
     assert done.returncode == 0, done.stderr[-2000:]

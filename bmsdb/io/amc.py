@@ -35,15 +35,18 @@ def read_amc(path, skeleton: Skeleton) -> Motion:
     """Read an AMC file against its skeleton; :class:`AmcError` names file and line."""
     path = os.fspath(path)
     data = read_bytes(path, "AMC", AmcError)
-    return parse_amc(data, skeleton, path=path, fast=len(data) >= FAST_SCAN_MIN_BYTES)
+    return parse_amc(data, skeleton, path=path)
 
 
 def parse_amc(data: bytes | str, skeleton: Skeleton, path: str = "<amc>",
-              fast: bool = True) -> Motion:
+              fast: bool | None = None) -> Motion:
     """Parse AMC bytes (or text). ``path`` is only used in error messages;
-    ``fast=False`` skips the compiled scan (same result)."""
+    ``fast``: use the compiled scan (same result); None: for files of
+    ``FAST_SCAN_MIN_BYTES`` and more."""
     if isinstance(data, str):
         data = data.encode("utf-8")
+    if fast is None:
+        fast = len(data) >= FAST_SCAN_MIN_BYTES
     bad = first_control_byte(data)
     if bad is not None:
         decode_text(data, path, "AMC", AmcError)  # raises with the line

@@ -28,9 +28,10 @@ from pathlib import Path
 
 from ..errors import NotFoundError, ParameterError, StoreError
 from ..versions import check_version, current
-from .hdf5 import QUATERNION_STORAGE, fsync_dir
 
 CONFIG_NAME = "archive.json"
+#: how clip files may keep quaternions (an archive's setting)
+QUATERNION_STORAGE = ("float64", "float32", "none")
 ARCHIVE_FORMAT = "bmsdb-archive"
 ARCHIVE_FORMAT_VERSION = current(ARCHIVE_FORMAT)
 SQLITE_NAME = "catalogue.sqlite"
@@ -236,3 +237,12 @@ def _flock(path: Path, exclusive: bool, wait: bool, what: str, root):
         yield
     finally:
         os.close(fd)  # closing releases the lock
+
+
+def fsync_dir(path) -> None:
+    """Make a rename in a folder durable."""
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)

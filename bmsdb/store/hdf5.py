@@ -53,12 +53,12 @@ from ..plain import to_plain
 from ..skeleton import Skeleton
 from ..versions import check_version, current
 from .encoding import decode_decimal, encode_decimal
+from .folder import QUATERNION_STORAGE, fsync_dir  # noqa: F401  (QUATERNION_STORAGE: as before)
 
 FORMAT = "bmsdb-clip"
 FORMAT_VERSION = current(FORMAT)
 #: the motion format each skeleton format goes with
 _MOTION_FORMAT = {"asf": "amc", "bvh": "bvh"}
-QUATERNION_STORAGE = ("float64", "float32", "none")
 #: Chunks of about this many bytes: big enough for gzip, small enough to read a slice.
 CHUNK_BYTES = 512 * 1024
 _COMPRESSION = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
@@ -169,14 +169,6 @@ def _dataset(group: h5py.Group, name: str, data: np.ndarray) -> h5py.Dataset:
     rows = int(max(1, min(data.shape[0], CHUNK_BYTES // row_bytes)))
     return group.create_dataset(name, data=data, chunks=(rows,) + data.shape[1:],
                                 **_COMPRESSION)
-
-
-def fsync_dir(path) -> None:
-    fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def publish(temp_path, final_path) -> None:

@@ -5,7 +5,7 @@ from typing import Optional
 
 import typer
 
-from bmsdb.store.hdf5 import QUATERNION_STORAGE
+from bmsdb.store.folder import QUATERNION_STORAGE
 
 from ..main import store_of
 from ..output import JSON_OPTION, print_fields, print_json
