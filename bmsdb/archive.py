@@ -714,8 +714,8 @@ def _clip_dict(row: ClipRow) -> dict:
     return {"id": row.id, "name": row.name,
             "subject": row.subject.name if row.subject else None,
             "fps": row.fps, "frames": row.frames, "duration_s": round(row.duration, 6),
-            "skeleton": row.skeleton.name, "source": row.source_path,
-            "metadata": dict(row.extra or {})}
+            "format": row.format, "skeleton": row.skeleton.name, "rig": row.skeleton.rig,
+            "source": row.source_path, "metadata": dict(row.extra or {})}
 
 
 def _utc(moment):

@@ -13,6 +13,7 @@ from typing import List, Optional
 import typer
 
 from ..main import store_of
+from ..options import RIG_OPTION, UNIT_OPTION, UP_OPTION, read_options
 from ..output import JSON_OPTION, print_fields, print_json, print_table
 from ..progress import progress_bar
 
@@ -32,12 +33,13 @@ def _open(ctx: typer.Context):
 
 
 def ingest(ctx: typer.Context,
-           paths: List[str] = typer.Argument(..., help="AMC files and folders (searched "
-                                                       "recursively for *.amc)."),
+           paths: List[str] = typer.Argument(..., help="Motion files (AMC, BVH) and folders "
+                                                       "(searched recursively for *.amc, *.bvh)."),
            asf: Optional[str] = typer.Option(None, "--asf", help="One ASF for every clip "
                                              "(default: found beside each AMC by CMU naming)."),
            fps: Optional[float] = typer.Option(None, "--fps", help="One frame rate for every "
-                                               "clip (default: the sheet's framerate, else 120)."),
+                                               "clip (default: the sheet's framerate, else the "
+                                               "file's own (BVH), else 120)."),
            meta: Optional[str] = typer.Option(None, "--meta", help="Metadata sheet (TSV, CMU "
                                               "index format: trial_id, framerate, ...)."),
            workers: int = typer.Option(1, "--workers", min=1, help="Worker processes."),
@@ -45,13 +47,16 @@ def ingest(ctx: typer.Context,
                                               "Dask scheduler (address, e.g. tcp://host:8786)."),
            strict: bool = typer.Option(False, "--strict", help="All or nothing: any bad "
                                        "file leaves the archive as it was."),
+           unit: Optional[str] = UNIT_OPTION, up: Optional[str] = UP_OPTION,
+           rig: Optional[str] = RIG_OPTION,
            json: bool = JSON_OPTION):
-    """Ingest AMC clips into the archive; exit 1 when any file failed."""
+    """Ingest motion files (AMC beside BVH, any rig) into the archive; exit 1 when any
+    file failed."""
     with _open(ctx) as archive, _dask_executor(dask) as (executor, slots), \
             progress_bar("ingest", quiet=json) as progress:
         report = archive.ingest(paths, asf=asf, fps=fps, meta=meta,
                                 workers=slots or workers, executor=executor, strict=strict,
-                                progress=progress)
+                                progress=progress, **read_options(unit, up, rig))
     for f in report.failed:
         where = f["file"] if f["line"] is None else f"{f['file']}:{f['line']}"
         typer.echo(f"bmsdb: failed: {where}: {f['message']}", err=True)
@@ -73,15 +78,18 @@ def ingest(ctx: typer.Context,
 
 def ls(ctx: typer.Context,
        where: List[str] = typer.Option([], "--where", help="KEY=VALUE: a column (name, "
-                                       "subject, fps, frames, duration, skeleton) or a "
-                                       "metadata key; repeat to combine."),
+                                       "subject, fps, frames, duration, skeleton, format, "
+                                       "rig) or a metadata key; repeat to combine."),
+       format: Optional[str] = typer.Option(None, "--format", metavar="FORMAT",
+                                            help="Only clips read from this format (amc, bvh)."),
        motif: Optional[str] = typer.Option(None, "--motif", metavar="NAME",
                                            help="Only clips with this motif (e.g. anti_phase), "
                                                 "with the segments that have it."),
        json: bool = JSON_OPTION):
     """List the clips in the archive."""
+    conditions = _parse_where(where) + ([("format", format)] if format else [])
     with _open(ctx) as archive:
-        rows = archive.list_clips(_parse_where(where))
+        rows = archive.list_clips(conditions)
         if motif is not None:
             from bmsdb.retrieval import clips_with_motif
             having = {r["clip"]: r for r in clips_with_motif(archive, motif)}
@@ -97,8 +105,9 @@ def ls(ctx: typer.Context,
                       "segments": r["motif_segments"], "found": r["motif_count"],
                       "best_score": r["motif_best_score"]} for r in rows])
         return
-    print_table([{"id": r["id"], "name": r["name"], "subject": r["subject"],
-                  "frames": r["frames"], "fps": r["fps"], "duration_s": r["duration_s"],
+    print_table([{"id": r["id"], "name": r["name"], "format": r["format"],
+                  "subject": r["subject"], "frames": r["frames"], "fps": r["fps"],
+                  "duration_s": r["duration_s"],
                   "description": r["metadata"].get("description")} for r in rows])
 
 
@@ -125,11 +134,15 @@ def rm(ctx: typer.Context, clip: str = typer.Argument(..., help="Clip name.")):
 
 
 def export(ctx: typer.Context, clip: str = typer.Argument(..., help="Clip name."),
-           out: str = typer.Option(..., "-o", "--out", help="AMC file to write."),
+           out: str = typer.Option(..., "-o", "--out", help="File to write."),
+           format: Optional[str] = typer.Option(None, "--format", metavar="FORMAT",
+                                                help="amc or bvh (default: the output's "
+                                                     "suffix, else the clip's own format)."),
            mirrored: bool = typer.Option(False, "--mirrored", help="Write the mirror image.")):
-    """Write an archived clip back out as an AMC file."""
+    """Write an archived clip back out: in its own format exactly as ingested, or
+    converted (an AMC clip as BVH poses the same)."""
     with _open(ctx) as archive:
-        written = archive.export(clip, out, mirrored=mirrored)
+        written = archive.export(clip, out, mirrored=mirrored, format=format)
     typer.echo(f"wrote {out} ({written.frames} frames of {written.name})", err=True)
 
 

@@ -5,6 +5,8 @@ from typing import Optional
 
 import typer
 
+from ..options import ASF_OPTION, FPS_OPTION, RIG_OPTION, UNIT_OPTION, UP_OPTION, read_options
+
 from ..main import store_of
 from ..output import print_json, print_table
 
@@ -12,16 +14,18 @@ from ..output import print_json, print_table
 def register(app: typer.Typer) -> None:
     @app.command()
     def motifs(ctx: typer.Context,
-               clip: str = typer.Argument(..., help="AMC file or archive clip name."),
-               asf: Optional[str] = typer.Option(None, "--asf", help="ASF skeleton (default: beside the AMC)."),
-               fps: Optional[float] = typer.Option(None, "--fps", help="Frame rate (default: metadata, else 120)."),
+               clip: str = typer.Argument(..., help="Motion file (AMC, BVH) or archive clip name."),
+               asf: Optional[str] = ASF_OPTION, fps: Optional[float] = FPS_OPTION,
+               unit: Optional[str] = UNIT_OPTION, up: Optional[str] = UP_OPTION,
+               rig: Optional[str] = RIG_OPTION,
                json: bool = typer.Option(False, "--json", help="Print JSON: frames 0-based, end exclusive.")):
         """Segment a clip into phrases and list its motifs: stillness, state / path /
         palindromic repetition, symmetric motion, reflected state / path repetition,
         anti-phase and palindromic anti-phase, each with its interval, partner,
         period and a score in [0, 1]."""
         from bmsdb.retrieval import clip_motif_document
-        doc = clip_motif_document(clip, asf=asf, fps=fps, store=store_of(ctx))
+        doc = clip_motif_document(clip, asf=asf, fps=fps, store=store_of(ctx),
+                                  **read_options(unit, up, rig))
         if json:
             print_json(doc)
             return

@@ -7,6 +7,8 @@ from typing import Optional
 
 import typer
 
+from ..options import FPS_OPTION, RIG_OPTION, UNIT_OPTION, UP_OPTION, read_options
+
 from bmsdb.resolve import load_clip
 from bmsdb.errors import ParameterError
 from bmsdb.picture import DEFAULT_THETA_MAX, MAX_SIDE, clip_picture, spectra_picture
@@ -66,16 +68,19 @@ def register(app: typer.Typer) -> None:
         asf: Optional[str] = typer.Option(None, "--asf", help="ASF of CLIP "
                                           "(default: found beside the AMC)."),
         vs_asf: Optional[str] = typer.Option(None, "--vs-asf", help="ASF of CLIP2."),
-        fps: Optional[float] = typer.Option(None, "--fps",
-                                            help="Frame rate (default: metadata, else 120)."),
+        fps: Optional[float] = FPS_OPTION,
+        unit: Optional[str] = UNIT_OPTION, up: Optional[str] = UP_OPTION,
+        rig: Optional[str] = RIG_OPTION,
         annotate: bool = typer.Option(False, "--annotate",
                                       help="Mark the clip's motifs (triangle view): stripes, "
                                            "repeated states, and a timeline under the axis."),
         json: bool = typer.Option(False, "--json", help="Print a JSON summary."),
     ):
         store = store_of(ctx)
-        clip_a = load_clip(clip, asf=asf, fps=fps, store=store)
-        clip_b = None if vs is None else load_clip(vs, asf=vs_asf, fps=fps, store=store)
+        reading = read_options(unit, up, rig)
+        clip_a = load_clip(clip, asf=asf, fps=fps, store=store, **reading)
+        clip_b = None if vs is None else load_clip(vs, asf=vs_asf, fps=fps, store=store,
+                                                   **reading)
         options = dict(metric=metric.value, joints=joints, root=root)
         if npz is not None:
             spectra = clip_spectra(clip_a, clip_b, **options)
