@@ -289,8 +289,22 @@ def frames_of(seconds: float, fps: float, what: str) -> int:
     return int(round(seconds * fps))
 
 
+def same_skeleton(clip_a, clip_b) -> bool:
+    """The same joints with the same channels (then their states compare as rotations)."""
+    a, b = clip_a.skeleton, clip_b.skeleton
+    return a.names == b.names and a.channels == b.channels
+
+
+def check_same_rate(clip_a, clip_b) -> None:
+    if clip_a.fps != clip_b.fps:
+        raise ParameterError(f"clips {clip_a.name!r} ({clip_a.fps:g} fps) and {clip_b.name!r} "
+                             f"({clip_b.fps:g} fps) run at different frame rates; splice "
+                             "points need one rate (give --fps, or resample)", clip=clip_b.name)
+
+
 def check_compatible(clip_a, clip_b) -> None:
-    """Two clips can be spliced: the same bones with the same channels, one frame rate."""
+    """Two clips can be joined into one motion: the same bones with the same
+    channels, one frame rate (splice points alone only need the rate)."""
     bones_a, bones_b = set(clip_a.skeleton.names), set(clip_b.skeleton.names)
     if bones_a != bones_b:
         only_a = ", ".join(sorted(bones_a - bones_b)) or "-"
@@ -328,14 +342,20 @@ def clip_splice_points(clip_a, clip_b, *, mirrored: bool = False,
     the largest windowed distance kept; ``min_separation_s``: minima closer than
     this in both clips count as one; ``min_jump_s``: for a clip against itself,
     the smallest jump |j − i| (the mirrored search has no such limit: i → i* is a
-    real change of side). States are the ``joints`` set, heading-free.
+    real change of side). States are the ``joints`` set, heading-free; clips of
+    two rigs compare on the common footing of :mod:`bmsdb.poses` instead.
     """
-    check_compatible(clip_a, clip_b)
+    check_same_rate(clip_a, clip_b)
     fps = clip_a.fps
     half = frames_of(window_s, fps, "the window") // 2
-    qa, names = clip_a.states(joints, "heading-free")
-    qb, _ = clip_b.states(joints, "heading-free")
-    twins = mirror_permutation(clip_a.skeleton, names) if mirrored else None
+    if same_skeleton(clip_a, clip_b):
+        qa, names = clip_a.states(joints, "heading-free")
+        qb, _ = clip_b.states(joints, "heading-free")
+        twins = mirror_permutation(clip_a.skeleton, names) if mirrored else None
+    else:  # two rigs: compare where their segments point (bmsdb.poses)
+        from .poses import SLOT_TWINS, direction_states
+        qa, qb = direction_states(clip_a), direction_states(clip_b)
+        twins = SLOT_TWINS if mirrored else None
     exclude = frames_of(min_jump_s, fps, "the smallest jump") if same_clip(clip_a, clip_b) else 0
     found = find_splice_points(
         qa, qb, half_window=half, threshold_deg=threshold_deg, twins=twins, mirrored=mirrored,

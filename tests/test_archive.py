@@ -13,6 +13,7 @@ import bmsdb
 from bmsdb.archive import Archive
 from bmsdb.resolve import load_clip
 from bmsdb.errors import FormatVersionError, NotFoundError, ParameterError, StoreError
+from bmsdb.store import migrate
 from bmsdb.store.models import Clip as ClipRow
 from test_archive_support import (FIXTURE_CLIPS, SHEET, copy_fixtures, db_url,  # noqa: F401
                                   distinct_copies, folder_digest, pg_url, same_bits)
