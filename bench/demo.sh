@@ -28,10 +28,22 @@ done
 echo "07_01 against its mirror image: $OUT/07_01-vs-mirror.png (Z and Z* trade colours)"
 echo "brightness = 1 - theta/30°, theta the equivalent angle; the legend is on each image and the map in its PNG text"
 echo
+echo "== a BVH dance beside the CMU clips (any rig: twins, roles and the mirror from the rig) =="
+DANCE=../shared/mocap/bvh/bandai/dataset-1_dance-short_normal_001.bvh
+if [ ! -f "$DANCE" ]; then
+  DANCE=fixtures/bvh/002_01.bvh   # CMU 02_01 retargeted to iClone's rig, bundled
+  echo "(the Bandai-Namco dance in ../shared is absent: the bundled iClone BVH walk instead)"
+fi
+"$BIN/bmsdb" info "$DANCE"
+"$BIN/bmsdb" spectrum "$DANCE" --view triangle --annotate -o "$OUT/bvh-triangle.png" --json > /dev/null
+echo "its triangle spectrum with the motifs marked: $OUT/bvh-triangle.png"
+"$BIN/bmsdb" motifs "$DANCE"
+"$BIN/bmsdb" mirror "$DANCE" -o "$OUT/bvh-mirror.bvh"
+echo
 echo "== the archive: a fresh one in $OUT/archive, the bundled clips ingested with the CMU index =="
 rm -rf "$OUT/archive"
 "$BIN/bmsdb" --store "$OUT/archive" init > /dev/null
-"$BIN/bmsdb" --store "$OUT/archive" ingest fixtures/cmu --meta fixtures/cmu/cmu-mocap-index.tsv --workers 2
+"$BIN/bmsdb" --store "$OUT/archive" ingest fixtures/cmu fixtures/bvh --meta fixtures/cmu/cmu-mocap-index.tsv --workers 2
 "$BIN/bmsdb" --store "$OUT/archive" ls
 "$BIN/bmsdb" --store "$OUT/archive" check
 "$BIN/bmsdb" --store "$OUT/archive" info 07_01 --json | "$BIN/python" -c '
@@ -52,6 +64,11 @@ echo
 echo "== a reflected phrase query: where else is 07_01's first step (0.2-0.7 s) danced mirrored? =="
 "$BIN/bmsdb" --store "$OUT/archive" query phrase 07_01 --from 0.2 --to 0.7 --reflected --tempo 0.75-1.33 --top 5
 echo "(hits half a stride on are the other foot's steps)"
+echo
+echo "== across rigs: the same CMU trial as iClone BVH (002_01) finds the walk of the AMC archive =="
+"$BIN/bmsdb" --store "$OUT/archive" query phrase 002_01 --from 0.5 --to 1.5 --top 5
+"$BIN/bmsdb" --store "$OUT/archive" export 07_01 --format bvh -o "$OUT/07_01.bvh"
+echo "the AMC walk 07_01 exported as BVH: $OUT/07_01.bvh"
 echo
 echo "== splice points and a motion graph: 07_01, its mirror image, 09_06 =="
 "$BIN/bmsdb" splice fixtures/cmu/07_01.amc fixtures/cmu/07_01.amc --mirrored --top 10
