@@ -122,8 +122,8 @@ def _assert_pose_index_matches(archive, context: str) -> None:
     faiss index is of the kind its metadata says, and holds every frame."""
     import faiss
 
-    from bmsdb.index import ANALYSIS_FPS, INDEX_JOINTS, INDEX_ROOT, PoseIndex
-    from bmsdb.motifs import analysis_frames
+    from bmsdb.index import PoseIndex
+    from bmsdb.poses import pose_states
     from bmsdb.spectra.metrics import embed
     pose = PoseIndex.open(archive.index_folder)
     ivf = faiss.try_extract_index_ivf(pose.index) if pose.factory != "Flat" else None
@@ -131,8 +131,7 @@ def _assert_pose_index_matches(archive, context: str) -> None:
         (pose.factory == "Flat" or ivf is not None), (context, pose.factory, type(pose.index))
     for row in archive.list_clips():
         clip = archive.load_clip(row["name"])
-        states, _ = clip.states(INDEX_JOINTS, INDEX_ROOT)
-        expected = states[analysis_frames(clip.frames, clip.fps, ANALYSIS_FPS)].astype(np.float32)
+        expected = pose_states(clip)
         assert same_bits(pose.clip_states(row["id"]), expected), (context, row["name"])
         scores, ids = pose.search(embed(expected, dtype=np.float32), 1, exact=True)
         assert (scores[:, 0] > 1 - 1e-4).all(), (context, row["name"], "frames not in faiss")
