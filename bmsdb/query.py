@@ -1,24 +1,43 @@
 """Phrase queries: "find (reflected, reversed, re-timed) repeats of this phrase".
 
 A phrase is sampled at the index's analysis rate; a hit is a path through a
-clip's frames, t0 + offset/tempo (or backwards for ``reversed``), scored by the
-mean paper distance between the phrase's samples (mirrored for ``reflected``)
-and the frames on the path — the exact cross-spectrum read along a diagonal,
-slanted for tempo, or an anti-diagonal. Hits at most ``max_deg`` (equivalent
-angle of the mean distance) are kept; of overlapping hits the best; the query's
-own place is never a hit.
+clip's frames, scored by the mean paper distance between the phrase's samples
+(mirrored for ``reflected``) and the frames on the path. Two variants:
+
+``paths`` (the default)
+    t0 + offset/tempo for each tempo of a grid (or backwards for ``reversed``):
+    the exact cross-spectrum read along a diagonal, slanted for tempo, or an
+    anti-diagonal.
+``band``
+    each sample may land on any frame of its tempo band, [t0 + offset/high,
+    t0 + offset/low]: the relaxation of dynamic time warping in that band to
+    independent steps, so timing may vary within a phrase. Still one matrix
+    product and a sliding maximum per sample; exact copies stay exact (distance
+    0) and the band reduces to a path at tempo 1-1.
+
+The K best hits come back whatever their distance, each with a ``confidence``
+(how far under a typical place of the archive it lies); ``max_deg`` (the
+equivalent angle of the mean distance), when given, filters them. Of nearby
+hits the best: with ``spacing`` None hits never overlap; with a fraction s,
+their starts lie at least s·(phrase length) apart (the matrix-profile
+convention for trivial matches is 1/4), so the cycles of a periodic phrase are
+repeats of their own. The query's own place is never a hit.
 
 Candidates come from the pose index's embeddings. Exact mode bounds every path
 in every clip with one matrix product: D_paper ≥ D_chordal / 2 per sample, and
-D_chordal = 1 − e·e', so the mean of (1 − e·e')/2 along a path never exceeds
-its mean paper distance; paths are verified in order of that bound until no
-unverified one can enter the top K, so exact mode returns what a scan of every
-path in every clip returns. Approximate mode estimates the bound with a few
-anchor samples, over the clips an IVF index names as their neighbours.
+D_chordal = 1 − e·e', so the mean of (1 − e·e')/2 along a path (for ``band``,
+of the least such value in each sample's band) never exceeds its mean paper
+distance; paths are verified in order of that bound until no unverified one
+can enter the top K, so exact mode returns what a scan of every path in every
+clip returns (tests/naive_query.py). Without a limit the scan keeps the lowest
+bounds of each tempo first and widens to every path under the K-th distance
+only when those did not settle the answer. Approximate mode estimates the bound
+with a few anchor samples, over the clips an IVF index names as their
+neighbours.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -28,11 +47,24 @@ from .kinematics import mirror_states
 from .spectra.matrices import similarity
 from .spectra.metrics import distance_from_angle, embed, equivalent_angle
 
-DEFAULT_MAX_DEG = 20.0
+#: no distance filter unless the caller asks for one: the K best always come back
+DEFAULT_MAX_DEG = None
+#: the filter a phrase built by hand with make_phrase keeps unless told otherwise
+#: (its callers, planted-copy tests among them, want only near copies)
+PHRASE_MAX_DEG = 20.0
+VARIANTS = ("paths", "band")
+DEFAULT_VARIANT = "paths"
+#: tempo range a phrase query searches unless told otherwise (issue 12)
+DEFAULT_TEMPO = (0.8, 1.25)
+#: hits at least this fraction of the phrase apart (the matrix-profile exclusion zone)
+NATURAL_SPACING = 0.25
 APPROX_ANCHORS = 8
 APPROX_NEIGHBOURS = 400
 #: approximate mode keeps paths whose anchor estimate is within this factor of the limit
 APPROX_SLACK = 1.1
+#: lowest bounds kept per tempo before verification (the scan widens if they do not settle it)
+HEAD_PER_TOP = 512
+MIN_HEAD = 8192
 
 
 @dataclass(frozen=True)
@@ -44,11 +76,14 @@ class Phrase:
     duration: float            # seconds
     reflected: bool = False
     reversed: bool = False
-    tempos: tuple = (1.0,)
-    max_deg: float = DEFAULT_MAX_DEG
+    tempos: tuple = (1.0,)     # the grid of the paths variant
+    max_deg: float | None = DEFAULT_MAX_DEG
     top: int = 10
     own_clip: int | None = None
     own_frames: tuple[int, int] | None = None   # source frames [start, end) of the query
+    variant: str = DEFAULT_VARIANT
+    tempo_range: tuple[float, float] = (1.0, 1.0)
+    spacing: float | None = None   # None: hits never overlap; else fraction of the phrase
 
 
 @dataclass
@@ -61,15 +96,21 @@ class Hit:
     tempo: float
     reflected: bool
     reversed: bool
+    #: 1 − distance / (a typical path's distance in the archive searched), in [0, 1]
+    confidence: float = 0.0
 
     @property
     def score(self) -> float:
         return 1.0 - self.distance
 
+    @property
+    def distance_deg(self) -> float:
+        return float(equivalent_angle(self.distance))
+
     def to_dict(self) -> dict:
         return {"clip": self.clip, "start": int(self.start), "end": int(self.end),
                 "score": round(self.score, 6),
-                "distance_deg": round(float(equivalent_angle(self.distance)), 3),
+                "distance_deg": round(self.distance_deg, 3),
                 "reflected": self.reflected, "reversed": self.reversed,
                 "tempo": round(float(self.tempo), 4)}
 
@@ -101,9 +142,11 @@ def parse_tempo(text: str) -> tuple[float, float]:
 
 
 def make_phrase(states: np.ndarray, fps: float, start: int, end: int, twins: np.ndarray, *,
-                reflected=False, reversed=False, tempo=(1.0, 1.0), max_deg=DEFAULT_MAX_DEG,
-                top=10, own_clip=None, rate: float = ANALYSIS_FPS) -> Phrase:
-    """Sample frames [start, end) of a state sequence (N, J, 4) at ``rate``."""
+                reflected=False, reversed=False, tempo=(1.0, 1.0), max_deg=PHRASE_MAX_DEG,
+                top=10, own_clip=None, rate: float = ANALYSIS_FPS, variant: str = DEFAULT_VARIANT,
+                spacing: float | None = None) -> Phrase:
+    """Sample frames [start, end) of a state sequence (N, J, 4) at ``rate``.
+    ``max_deg`` None: no filter (what :func:`bmsdb.retrieval.phrase_query` passes)."""
     n = states.shape[0]
     if not (0 <= start < end <= n):
         raise ParameterError(f"phrase frames [{start}, {end}) are outside the clip's 0..{n}")
@@ -111,18 +154,23 @@ def make_phrase(states: np.ndarray, fps: float, start: int, end: int, twins: np.
     if duration * rate < 3:
         raise ParameterError(f"the phrase is too short ({end - start} frames); "
                              f"give at least {int(np.ceil(3 * fps / rate)) + 1} frames")
-    if not (0 < max_deg < 180):
+    if max_deg is not None and not (0 < max_deg < 180):
         raise ParameterError(f"max distance must be between 0 and 180 degrees, got {max_deg}")
     if top < 1:
         raise ParameterError(f"top must be at least 1, got {top}")
+    if variant not in VARIANTS:
+        raise ParameterError(f"unknown matching variant {variant!r}; choose one of {', '.join(VARIANTS)}")
+    if spacing is not None and not (0 < spacing <= 1):
+        raise ParameterError(f"spacing must be a fraction of the phrase in (0, 1], got {spacing}")
     count = int(np.floor(duration * rate)) + 1
     offsets = np.arange(count) / rate
     frames = start + np.rint(offsets * fps).astype(np.intp)
     samples = states[np.minimum(frames, end - 1)].astype(np.float64)
     if reflected:
         samples = mirror_states(samples, twins)
-    return Phrase(samples, offsets, duration, reflected, reversed,
-                  tempo_grid(*tempo, duration, rate), max_deg, top, own_clip, (start, end))
+    grid = tempo_grid(*tempo, duration, rate)
+    return Phrase(samples, offsets, duration, reflected, reversed, grid, max_deg, top, own_clip,
+                  (start, end), variant, (float(tempo[0]), float(tempo[1])), spacing)
 
 
 def path_offsets(phrase: Phrase, rate: float = ANALYSIS_FPS) -> np.ndarray:
@@ -132,6 +180,18 @@ def path_offsets(phrase: Phrase, rate: float = ANALYSIS_FPS) -> np.ndarray:
     if phrase.reversed:
         pos = pos[:, -1:] - pos
     return pos
+
+
+def band_windows(phrase: Phrase, rate: float = ANALYSIS_FPS) -> tuple[np.ndarray, np.ndarray]:
+    """The band variant: the frames [lo_m, hi_m] (offsets from the path's first
+    frame) where sample m may land, from the tempo range. -> two (M,) int;
+    reversed phrases run from the far end back to 0."""
+    low, high = phrase.tempo_range
+    lo = np.rint(phrase.offsets * rate / high).astype(np.intp)
+    hi = np.rint(phrase.offsets * rate / low).astype(np.intp)
+    if phrase.reversed:
+        lo, hi = hi[-1] - hi, hi[-1] - lo
+    return lo, hi
 
 
 def path_distances(phrase: Phrase, states: np.ndarray, pos: np.ndarray, tempo_idx: np.ndarray,
@@ -146,19 +206,28 @@ def path_distances(phrase: Phrase, states: np.ndarray, pos: np.ndarray, tempo_id
     return 1.0 - z[np.arange(rows.shape[1])[None, :], where].mean(axis=1)
 
 
-def assemble(phrase: Phrase, found: dict[int, list], index: PoseIndex) -> list[Hit]:
-    """Hits from verified paths (clip id -> [(tempo index, t0, span, mean)]): source
-    frames, best first, overlapping ones merged, the query's own place dropped, at
-    most K."""
-    if not found:
-        return []
-    clip = np.concatenate([np.full(len(v), c) for c, v in found.items()])
-    paths = np.concatenate([np.asarray(v, dtype=np.float64).reshape(-1, 4) for v in found.values()])
-    return _greedy(phrase, index, clip.astype(np.int64), paths[:, 0].astype(np.intp),
-                   paths[:, 1].astype(np.int64), paths[:, 2].astype(np.int64), paths[:, 3])
+def band_distances(phrase: Phrase, states: np.ndarray, starts: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The band variant at K start rows: mean over samples of the least paper
+    distance in each sample's band. -> (distance (K,), first and last row offset
+    of the frames chosen (K,) each)."""
+    lo, hi = band_windows(phrase)
+    width = int((hi - lo).max()) + 1
+    cols = lo[:, None] + np.minimum(np.arange(width)[None, :], (hi - lo)[:, None])   # (M, W)
+    rows = starts[:, None, None] + cols[None]                                       # (K, M, W)
+    needed, where = np.unique(rows, return_inverse=True)
+    z = similarity(phrase.samples, states[needed].astype(np.float64))              # (M, U)
+    best = z[np.arange(lo.size)[None, :, None], where.reshape(rows.shape)]          # (K, M, W)
+    pick = best.argmax(axis=2)
+    chosen = np.take_along_axis(cols[None].repeat(starts.size, 0), pick[..., None], 2)[..., 0]
+    dist = 1.0 - np.take_along_axis(best, pick[..., None], 2)[..., 0].mean(axis=1)
+    return dist, chosen.min(axis=1), chosen.max(axis=1)
 
 
-def _greedy(phrase, index, clip, tempo, t0, span, dist) -> list[Hit]:
+def _greedy(phrase, index, clip, tempos, t0, span, dist) -> list[Hit]:
+    """Hits from verified paths (clip id, tempo, first analysis row in the clip,
+    span in rows, distance): source frames, best first, near ones suppressed
+    (see ``spacing``), the query's own place dropped, at most K."""
     from .motifs import analysis_frames
     start = np.empty(clip.size, np.int64)
     end = np.empty(clip.size, np.int64)
@@ -168,7 +237,6 @@ def _greedy(phrase, index, clip, tempo, t0, span, dist) -> list[Hit]:
         sel = clip == c
         start[sel] = idx[t0[sel]]
         end[sel] = idx[np.minimum(t0[sel] + span[sel], idx.size - 1)] + 1
-    tempos = np.asarray(phrase.tempos)[tempo]
     order = np.lexsort((tempos, start, clip, np.round(dist, 12)))
     if phrase.own_clip is not None and phrase.own_frames is not None:
         a, b = phrase.own_frames
@@ -177,7 +245,7 @@ def _greedy(phrase, index, clip, tempo, t0, span, dist) -> list[Hit]:
     kept: list[Hit] = []
     for k in order:
         c, s, e = int(clip[k]), int(start[k]), int(end[k])
-        if any(h.clip_id == c and s < h.end and h.start < e for h in kept):
+        if any(h.clip_id == c and _too_close(phrase, index.entries[c].fps, s, e, h) for h in kept):
             continue
         kept.append(Hit(c, index.entries[c].name, s, e, float(dist[k]), float(tempos[k]),
                         phrase.reflected, phrase.reversed))
@@ -186,16 +254,45 @@ def _greedy(phrase, index, clip, tempo, t0, span, dist) -> list[Hit]:
     return kept
 
 
-def _bounded_starts(inner: np.ndarray, sample_rows: np.ndarray, pos: np.ndarray,
-                    end_of: np.ndarray, limit: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Path starts whose bound is under the limit, from inner products of samples
-    with the embedded frames: inner (S, G) for the samples ``sample_rows``.
+def _too_close(phrase: Phrase, fps: float, start: int, end: int, hit: Hit) -> bool:
+    """Is [start, end) the same repeat as a kept hit of the same clip?"""
+    if phrase.spacing is None:
+        return start < hit.end and hit.start < end
+    return abs(start - hit.start) < phrase.spacing * phrase.duration * fps
 
-    bound = mean over those samples of (1 − e_m·e_row) / 2. Over all samples it is a
-    true lower bound of the path's mean paper distance (D_paper ≥ D_chordal / 2);
-    over a few anchors it is an estimate. Returns (tempo index, start row, bound)."""
+
+def forward_max(x: np.ndarray, width: int) -> np.ndarray:
+    """max(x[..., i:i + width]) for every i: (..., G) -> (..., G − width + 1), by
+    doubling (log₂ width passes)."""
+    out, span = x, 1
+    while 2 * span <= width:
+        out = np.maximum(out[..., :-span], out[..., span:])
+        span *= 2
+    if span < width:
+        out = np.maximum(out[..., :out.shape[-1] - (width - span)], out[..., width - span:])
+    return out
+
+
+def _bounds(phrase: Phrase, inner: np.ndarray, sample_rows: np.ndarray):
+    """Lower bounds of every path's mean paper distance (over all samples; an
+    estimate over a few anchors), from inner products of samples with embedded
+    frames, inner (S, G) for the samples ``sample_rows``: bound = mean of
+    (1 − e_m·e_row) / 2, D_paper ≥ D_chordal / 2. Yields (tempo index, span in
+    rows, bound per start row) for each tempo (the band variant: one, the band
+    taking each sample's best row)."""
     g = inner.shape[1]
-    tempos, starts, bounds = [], [], []
+    if phrase.variant == "band":
+        lo, hi = band_windows(phrase)
+        span = int(hi.max())
+        length = g - span
+        if length <= 0:
+            return
+        acc = np.zeros(length, np.float32)
+        for k, m in enumerate(sample_rows):
+            acc += forward_max(inner[k], int(hi[m] - lo[m]) + 1)[lo[m]:lo[m] + length]
+        yield 0, span, (1.0 - acc / len(sample_rows)) / 2.0
+        return
+    pos = path_offsets(phrase)
     for t in range(pos.shape[0]):
         span = int(pos[t].max())
         length = g - span
@@ -204,15 +301,41 @@ def _bounded_starts(inner: np.ndarray, sample_rows: np.ndarray, pos: np.ndarray,
         acc = np.zeros(length, np.float32)
         for k, m in enumerate(sample_rows):
             acc += inner[k, pos[t, m]:pos[t, m] + length]
-        bound = (1.0 - acc / len(sample_rows)) / 2.0
+        yield t, span, (1.0 - acc / len(sample_rows)) / 2.0
+
+
+@dataclass
+class _Candidates:
+    tempo: np.ndarray       # tempo index per candidate
+    start: np.ndarray       # start row
+    bound: np.ndarray
+    floor: float            # every path left out has a bound at least this
+    typical: float          # a typical path's distance (for confidence)
+
+
+def _bounded_starts(phrase: Phrase, inner: np.ndarray, sample_rows: np.ndarray,
+                    end_of: np.ndarray, limit: float, head: int | None) -> _Candidates:
+    """Path starts whose bound is under the limit and inside one clip; with
+    ``head``, only the lowest ``head`` bounds of each tempo (``floor`` says where
+    the cut fell)."""
+    tempos, starts, bounds, floor, typical = [], [], [], np.inf, []
+    for t, span, bound in _bounds(phrase, inner, sample_rows):
         rows = np.flatnonzero(bound <= limit + 1e-6)
         rows = rows[rows + span < end_of[rows]]                 # inside one clip
+        typical.append(float(np.median(bound[rows[::max(1, rows.size // 4096)]])) if rows.size else np.inf)
+        if head is not None and rows.size > head:
+            part = np.argpartition(bound[rows], head)
+            floor = min(floor, float(bound[rows[part[head]]]))
+            rows = rows[part[:head]]
         tempos.append(np.full(rows.size, t))
         starts.append(rows)
         bounds.append(bound[rows])
+    # 2·bound is the chordal distance, which is at least the paper distance
+    typical = 2.0 * float(np.median(typical)) if typical else np.inf
     if not starts:
-        return np.zeros(0, np.intp), np.zeros(0, np.int64), np.zeros(0)
-    return np.concatenate(tempos), np.concatenate(starts), np.concatenate(bounds).astype(np.float64)
+        return _Candidates(np.zeros(0, np.intp), np.zeros(0, np.int64), np.zeros(0), np.inf, typical)
+    return _Candidates(np.concatenate(tempos), np.concatenate(starts),
+                       np.concatenate(bounds).astype(np.float64), floor, typical)
 
 
 def _candidate_rows(phrase: Phrase, index: PoseIndex, anchors: np.ndarray) -> np.ndarray:
@@ -231,20 +354,21 @@ def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[
     Exact: the bound over every sample, on every frame, so nothing is missed.
     Approximate: the clips the IVF/flat index names as neighbours of a few anchor
     samples, ranked by the anchors' estimate. Either way candidates are verified
-    in order of their bound until no unverified one can enter the top K."""
+    in order of their bound until no unverified one can enter the top K; the K
+    best come back whatever their distance unless ``max_deg`` filters them."""
     if index.states.shape[0] == 0:
         return []
-    pos = path_offsets(phrase)
-    limit = float(distance_from_angle(phrase.max_deg))
+    limit = np.inf if phrase.max_deg is None else float(distance_from_angle(phrase.max_deg))
     clip_of, start_of, end_of = index.row_tables()
     samples = embed(phrase.samples, dtype=np.float32)
     if exact:
         rows = None
-        sample_rows = np.arange(pos.shape[1])
+        sample_rows = np.arange(phrase.samples.shape[0])
         inner = samples @ index.embeddings().T
         region_end = end_of
     else:
-        sample_rows = np.unique(np.linspace(0, pos.shape[1] - 1, APPROX_ANCHORS).round().astype(int))
+        sample_rows = np.unique(np.linspace(0, phrase.samples.shape[0] - 1, APPROX_ANCHORS)
+                                .round().astype(int))
         if index.factory == "Flat":
             # a flat index is one matrix product: anchors against every frame
             rows, region_end = None, end_of
@@ -256,21 +380,41 @@ def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[
             inner = samples[sample_rows] @ index.embeddings()[rows].T
             # compressed rows: a path may not run past the end of its clip's range
             region_end = np.searchsorted(rows, end_of[rows], side="left")
-    tempo_idx, starts, bounds = _bounded_starts(inner, sample_rows, pos, region_end,
-                                                limit if exact else limit * APPROX_SLACK)
+    cut = limit if exact else limit * APPROX_SLACK
+    head = max(MIN_HEAD, HEAD_PER_TOP * phrase.top)
+    found = _bounded_starts(phrase, inner, sample_rows, region_end, cut, head)
     if rows is not None:
-        starts = rows[starts]
-    return _verify_lazily(phrase, index, pos, tempo_idx, starts, bounds, clip_of, start_of, limit)
+        found.start = rows[found.start]
+    hits = _verify_lazily(phrase, index, found, clip_of, start_of, limit)
+    settled = len(hits) == phrase.top and hits[-1].distance + 1e-9 < found.floor
+    if np.isfinite(found.floor) and not settled:
+        # the head did not settle it: every path under the K-th distance found so far
+        if len(hits) == phrase.top:
+            cut = min(cut, hits[-1].distance * (1.0 if exact else APPROX_SLACK))
+        typical = found.typical
+        found = _bounded_starts(phrase, inner, sample_rows, region_end, cut, None)
+        found.typical = typical
+        if rows is not None:
+            found.start = rows[found.start]
+        hits = _verify_lazily(phrase, index, found, clip_of, start_of, limit)
+    return [replace(h, confidence=_confidence(h.distance, found.typical)) for h in hits]
 
 
-def _verify_lazily(phrase, index, pos, tempo_idx, starts, bounds, clip_of, start_of, limit):
+def _confidence(distance: float, typical: float) -> float:
+    if not np.isfinite(typical) or typical <= 0:
+        return 0.0
+    return float(np.clip(1.0 - distance / typical, 0.0, 1.0))
+
+
+def _verify_lazily(phrase, index, found: _Candidates, clip_of, start_of, limit):
     """Exact distances in order of bound, stopping once the top K cannot change:
     every unverified candidate's distance is at least its bound, which exceeds
     the K-th kept distance (for approximate mode, the same rule on estimates)."""
     verified: list[tuple] = []
     hits: list[Hit] = []
     done, next_check = 0, 1
-    chunk = 8192
+    chunk = 8192 if phrase.variant == "paths" else 1024
+    bounds = found.bound
     total = bounds.size
     if total == 0:
         return hits
@@ -287,22 +431,33 @@ def _verify_lazily(phrase, index, pos, tempo_idx, starts, bounds, clip_of, start
         if lo >= order.size and order.size < total:   # the head was not enough
             rest = np.setdiff1d(np.arange(total), order, assume_unique=True)
             order = np.concatenate([order, rest[np.argsort(bounds[rest])]])
-        d = path_distances(phrase, index.states, pos, tempo_idx[batch], starts[batch])
-        good = np.flatnonzero(d <= limit)
-        verified.append((tempo_idx[batch[good]], starts[batch[good]], d[good]))
+        verified.append(_verify(phrase, index.states, found.tempo[batch], found.start[batch], limit))
         done += 1
         if done == next_check or lo >= order.size:   # re-rank now and then: O(n log n) in all
             next_check *= 2
-            hits = _ranked(phrase, index, pos, verified, clip_of, start_of)
-    return _ranked(phrase, index, pos, verified, clip_of, start_of)
+            hits = _ranked(phrase, index, verified, clip_of, start_of)
+    return _ranked(phrase, index, verified, clip_of, start_of)
 
 
-def _ranked(phrase, index, pos, verified, clip_of, start_of) -> list[Hit]:
-    tempo = np.concatenate([v[0] for v in verified]) if verified else np.zeros(0, np.intp)
-    if tempo.size == 0:
+def _verify(phrase, states, tempo_idx, starts, limit):
+    """Exact distances of candidate paths, those under the limit:
+    (tempo, first row, span, distance) arrays."""
+    if phrase.variant == "band":
+        d, first, last = band_distances(phrase, states, starts)
+        length = phrase.offsets[-1] * ANALYSIS_FPS
+        tempo = length / np.maximum(last - first, 1)
+        first, span = starts + first, last - first
+    else:
+        pos = path_offsets(phrase)
+        d = path_distances(phrase, states, pos, tempo_idx, starts)
+        tempo = np.asarray(phrase.tempos)[tempo_idx]
+        first, span = starts, pos[tempo_idx].max(axis=1)
+    good = np.flatnonzero(d <= limit)
+    return tempo[good], first[good], span[good], d[good]
+
+
+def _ranked(phrase, index, verified, clip_of, start_of) -> list[Hit]:
+    if not verified or sum(v[0].size for v in verified) == 0:
         return []
-    rows = np.concatenate([v[1] for v in verified])
-    dist = np.concatenate([v[2] for v in verified])
-    clip = clip_of[rows]
-    t0 = rows - start_of[rows]
-    return _greedy(phrase, index, clip, tempo.astype(np.intp), t0, pos[tempo].max(axis=1), dist)
+    tempo, rows, span, dist = (np.concatenate([v[k] for v in verified]) for k in range(4))
+    return _greedy(phrase, index, clip_of[rows], tempo, rows - start_of[rows], span, dist)

@@ -22,7 +22,8 @@ from .errors import BmsdbError, FormatVersionError, ParameterError, StoreError
 from .index import ANALYSIS_FPS, INDEX_JOINTS, INDEX_ROOT, DescriptorIndex, PoseIndex, choose_factory
 from .kinematics import mirror_permutation
 from .motifs import DESCRIPTOR_SIZE, MOTIFS, MotifResult, analyse_clip, analysis_frames
-from .query import DEFAULT_MAX_DEG, Hit, make_phrase, search_phrase
+from .query import (DEFAULT_MAX_DEG, DEFAULT_TEMPO, DEFAULT_VARIANT, NATURAL_SPACING, Hit,
+                    make_phrase, search_phrase)
 from .store.catalogue import checksum_of
 from .store.models import Clip as ClipRow
 from .store.models import Descriptor, MotifLabel, Segment
@@ -271,10 +272,16 @@ def _behind_by_additions(archive, pose: PoseIndex) -> bool:
 
 # ---- queries ------------------------------------------------------------------------
 def phrase_query(archive, clip: str, start: int, end: int, *, reflected=False, reversed=False,
-                 tempo=(1.0, 1.0), top: int = 10, exact: bool | None = None,
-                 max_deg: float = DEFAULT_MAX_DEG, fps: float | None = None) -> list[Hit]:
-    """Hits for frames [start, end) of a clip (an archive name or an AMC path).
-    ``exact`` None: exact for flat indexes, approximate for IVF ones."""
+                 tempo=DEFAULT_TEMPO, top: int = 10, exact: bool | None = None,
+                 max_deg: float | None = DEFAULT_MAX_DEG, fps: float | None = None,
+                 variant: str = DEFAULT_VARIANT, spacing: float | None = NATURAL_SPACING
+                 ) -> list[Hit]:
+    """The ``top`` best hits for frames [start, end) of a clip (an archive name or
+    an AMC path), whatever their distance unless ``max_deg`` filters them; each
+    with its distance and a confidence. ``tempo`` (low, high): repeats danced
+    that much faster or slower, (1, 1) for the same tempo only; ``variant`` and
+    ``spacing``: see :mod:`bmsdb.query`. ``exact`` None: exact for flat indexes,
+    approximate for IVF ones."""
     from .clip import load_clip
     index = open_pose_index(archive)
     with archive.catalogue.session() as session:
@@ -283,7 +290,8 @@ def phrase_query(archive, clip: str, start: int, end: int, *, reflected=False, r
     source = archive.load_clip(clip) if own is not None else load_clip(clip, fps=fps)
     states, _ = source.states(INDEX_JOINTS, INDEX_ROOT)
     phrase = make_phrase(states, source.fps, start, end, index.twins, reflected=reflected,
-                         reversed=reversed, tempo=tempo, max_deg=max_deg, top=top, own_clip=own)
+                         reversed=reversed, tempo=tempo, max_deg=max_deg, top=top, own_clip=own,
+                         variant=variant, spacing=spacing)
     return search_phrase(phrase, index, exact=index.factory == "Flat" if exact is None else exact)
 
 
@@ -361,13 +369,16 @@ def like_query(archive, clip: str, segment: int | None = None, top: int = 10) ->
             raise StoreError("the descriptor index lacks this clip; run 'bmsdb index rebuild'",
                              clip=clip)
         dist, ids = index.search(index.vector(own_id), top + 1)
+        typical = _typical_descriptor_distance(index, own_id)
         out = []
         for d, i in zip(dist, ids):
             if i < 0 or i == own_id:
                 continue
+            confidence = _like_confidence(float(np.sqrt(d)), typical)
             if kind == "clips":
                 other = session.get(ClipRow, int(i))
-                out.append({"clip": other.name, "distance": round(float(np.sqrt(d)), 4)})
+                out.append({"clip": other.name, "distance": round(float(np.sqrt(d)), 4),
+                            "confidence": confidence})
             else:
                 seg = session.get(Segment, int(i))
                 other = session.get(ClipRow, seg.clip_id)
@@ -375,8 +386,20 @@ def like_query(archive, clip: str, segment: int | None = None, top: int = 10) ->
                                                          .order_by(Segment.start_frame))]
                 out.append({"clip": other.name, "segment": order.index(seg.id),
                             "start": seg.start_frame, "end": seg.end_frame,
-                            "distance": round(float(np.sqrt(d)), 4)})
+                            "distance": round(float(np.sqrt(d)), 4), "confidence": confidence})
         return out[:top]
+
+
+def _typical_descriptor_distance(index, own_id: int) -> float:
+    """Median distance from one descriptor to every other in its index."""
+    dist, ids = index.search(index.vector(own_id), index.ntotal)
+    others = np.sqrt(np.asarray(dist)[(ids >= 0) & (ids != own_id)])
+    return float(np.median(others)) if others.size else 0.0
+
+
+def _like_confidence(distance: float, typical: float) -> float:
+    """1 − distance / typical, in [0, 1]: how much nearer than a typical other."""
+    return round(float(np.clip(1.0 - distance / typical, 0.0, 1.0)), 4) if typical > 0 else 0.0
 
 
 # ---- check: motif rows and the index agree with the catalogue ------------------------

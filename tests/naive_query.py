@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bmsdb.query import Hit, path_offsets
+from bmsdb.query import Hit, band_windows, path_offsets
 from bmsdb.spectra.metrics import distance_from_angle
 from bmsdb.motifs import analysis_frames
 
@@ -14,31 +14,62 @@ def paper_distance(a, b):
 
 
 def brute_force_hits(phrase, index):
-    limit = float(distance_from_angle(phrase.max_deg))
-    pos = path_offsets(phrase)
+    limit = np.inf if phrase.max_deg is None else float(distance_from_angle(phrase.max_deg))
     found = []
     for clip_id, entry in index.entries.items():
         states = index.clip_states(clip_id).astype(np.float64)
         idx = analysis_frames(entry.frames, entry.fps, 30.0)
         # every sample against every frame, once
         table = np.array([[paper_distance(s, f) for f in states] for s in phrase.samples])
-        for t, tempo in enumerate(phrase.tempos):
-            span = int(pos[t].max())
-            for t0 in range(states.shape[0] - span):
-                mean = float(np.mean([table[m, t0 + pos[t, m]] for m in range(pos.shape[1])]))
-                if mean <= limit:
-                    found.append(Hit(clip_id, entry.name, int(idx[t0]),
-                                     int(idx[min(t0 + span, idx.size - 1)]) + 1, mean, tempo,
-                                     phrase.reflected, phrase.reversed))
-    found.sort(key=lambda h: (h.distance, h.clip_id, h.start, h.tempo))
+        paths = band_paths if phrase.variant == "band" else uniform_paths
+        for t0, first, last, tempo, mean in paths(phrase, table):
+            if mean <= limit:
+                found.append(Hit(clip_id, entry.name, int(idx[first]),
+                                 int(idx[min(last, idx.size - 1)]) + 1, mean, tempo,
+                                 phrase.reflected, phrase.reversed))
+    found.sort(key=lambda h: (round(h.distance, 12), h.clip_id, h.start, h.tempo))
     kept = []
     for h in found:
         own = phrase.own_frames
         if phrase.own_clip == h.clip_id and own and h.start < own[1] and own[0] < h.end:
             continue
-        if any(k.clip_id == h.clip_id and h.start < k.end and k.start < h.end for k in kept):
+        if any(k.clip_id == h.clip_id and same_repeat(phrase, index.entries[h.clip_id].fps, h, k)
+               for k in kept):
             continue
         kept.append(h)
         if len(kept) == phrase.top:
             break
     return kept
+
+
+def uniform_paths(phrase, table):
+    """(t0, first row, last row, tempo, mean distance) of every path at each tempo."""
+    pos = path_offsets(phrase)
+    for t, tempo in enumerate(phrase.tempos):
+        span = int(pos[t].max())
+        for t0 in range(table.shape[1] - span):
+            mean = float(np.mean([table[m, t0 + pos[t, m]] for m in range(pos.shape[1])]))
+            yield t0, t0, t0 + span, tempo, mean
+
+
+def band_paths(phrase, table):
+    """The band variant: each sample takes the best frame of its band (first of equals)."""
+    lo, hi = band_windows(phrase)
+    span = int(hi.max())
+    length = phrase.offsets[-1] * 30.0
+    for t0 in range(table.shape[1] - span):
+        chosen, values = [], []
+        for m in range(lo.size):
+            window = [table[m, t0 + p] for p in range(lo[m], hi[m] + 1)]
+            k = int(np.argmin(window))
+            chosen.append(lo[m] + k)
+            values.append(window[k])
+        first, last = min(chosen), max(chosen)
+        yield t0, t0 + first, t0 + last, length / max(last - first, 1), float(np.mean(values))
+
+
+def same_repeat(phrase, fps, a, b):
+    """Hits that overlap, or (with spacing) start less than spacing·duration apart."""
+    if phrase.spacing is None:
+        return a.start < b.end and b.start < a.end
+    return abs(a.start - b.start) < phrase.spacing * phrase.duration * fps

@@ -140,3 +140,58 @@ def test_parameters():
         make_phrase(states, 120, 50, 40, np.arange(15))
     with pytest.raises(ParameterError):
         make_phrase(states, 120, 0, 2, np.arange(15))
+
+
+def test_every_variant_without_a_limit_equals_the_brute_force_scan(tmp_path, planted):
+    """No distance filter (the K best whatever their distance), the band variant,
+    hits spaced by a fraction of the phrase: still what a scan of every path gives."""
+    clips, _ = planted
+    index, twins = build_index(tmp_path, clips)
+    states, _ = clips[0].states()
+    for variant, reflected, reversed_, spacing in (("band", False, False, None),
+                                                   ("band", True, True, 0.25),
+                                                   ("paths", True, False, 0.25),
+                                                   ("paths", False, True, None)):
+        phrase = make_phrase(states, clips[0].fps, 300, 420, twins, reflected=reflected,
+                             reversed=reversed_, tempo=(0.8, 1.25), max_deg=None, top=12,
+                             own_clip=1, variant=variant, spacing=spacing)
+        fast = search_phrase(phrase, index, exact=True)
+        slow = brute_force_hits(phrase, index)
+        assert [h.to_dict() for h in fast] == [h.to_dict() for h in slow], (variant, reflected)
+        assert len(fast) == 12 and all(0 <= h.confidence <= 1 for h in fast)
+        assert [h.confidence for h in fast] == sorted((h.confidence for h in fast), reverse=True)
+
+
+def test_band_keeps_planted_copies_exact(tmp_path, planted):
+    """A mirrored copy at 0.8x and 1.25x is at distance ~0 for the band variant
+    too, and found first; a tempo 1-1 band is the plain path."""
+    clips, where = planted
+    index, twins = build_index(tmp_path, clips)
+    states, _ = clips[0].states()
+    phrase = make_phrase(states, clips[0].fps, 300, 420, twins, reflected=True, tempo=(0.75, 1.33),
+                         max_deg=None, top=5, own_clip=1, variant="band")
+    hits = search_phrase(phrase, index)
+    assert {h.clip for h in hits[:3]} == {"m1", "m2", "m3"}
+    assert all(h.distance_deg < 6 and h.confidence > 0.8 for h in hits[:3])
+    for h in hits[:3]:
+        lo, hi = where[h.clip]
+        assert abs(h.start - lo) <= 3 and abs(h.end - hi) <= 6
+    one = [make_phrase(states, clips[0].fps, 700, 820, twins, tempo=(1, 1), max_deg=None,
+                       own_clip=1, variant=v) for v in ("band", "paths")]
+    band, path = (search_phrase(p, index) for p in one)
+    assert [h.to_dict() for h in band] == [h.to_dict() for h in path]
+
+
+def test_an_answer_is_never_empty(tmp_path, planted):
+    clips, _ = planted
+    index, twins = build_index(tmp_path, clips[:2])
+    states, _ = clips[0].states()
+    # two clips (34 s) hold ten repeats of a 2 s phrase spaced a quarter of it apart
+    phrase = make_phrase(states, clips[0].fps, 300, 420, twins, max_deg=None, top=10, own_clip=1,
+                         spacing=0.25)
+    assert len(search_phrase(phrase, index)) == 10
+    assert len(search_phrase(phrase, index, exact=False)) == 10
+    # whatever the distance: the worst kept hit is far from the query, yet returned
+    assert search_phrase(phrase, index)[-1].distance_deg > 20
+    with pytest.raises(ParameterError):
+        make_phrase(states, clips[0].fps, 300, 420, twins, variant="magic")
