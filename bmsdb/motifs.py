@@ -48,9 +48,41 @@ import numpy as np
 
 from .errors import ParameterError
 
-MOTIFS = ("stillness", "state_repetition", "path_repetition", "palindromic_repetition",
-          "symmetric", "reflected_state_repetition", "reflected_path_repetition",
-          "anti_phase", "palindromic_anti_phase")
+@dataclass(frozen=True)
+class MotifKind:
+    """One motif of the vocabulary: what the pictures, the web page and the CLI
+    help show, and where it sits in a descriptor."""
+
+    name: str
+    colour: str                 # "#rrggbb", legible on red, cyan, black and white
+    help: str                   # its signature in the spectrum, one line
+    descriptor_slots: tuple[int, int]   # (coverage, best score) in :func:`descriptor`
+
+
+def _kinds(*rows) -> tuple[MotifKind, ...]:
+    return tuple(MotifKind(name, colour, text, (2 * k, 2 * k + 1))
+                 for k, (name, colour, text) in enumerate(rows))
+
+
+#: The one table of motifs (DESIGN.md §4); MOTIFS is its names, in this order.
+MOTIF_TABLE: tuple[MotifKind, ...] = _kinds(
+    ("stillness", "#ffc800", "a held pose: a wide bright band along the identity axis of Z"),
+    ("state_repetition", "#ff7800", "a pose met again: an off-diagonal bright spot in Z"),
+    ("path_repetition", "#b8860b", "a phrase repeated: an off-diagonal stripe of Z parallel to the axis"),
+    ("palindromic_repetition", "#b400ff",
+     "a phrase then the same backwards: a stripe of Z perpendicular to the axis"),
+    ("symmetric", "#00c800", "each moment its own mirror image: Z* near 1 along the axis (jumping jacks)"),
+    ("reflected_state_repetition", "#0078ff",
+     "a pose met again mirrored: an off-axis spot in Z* while Z*'s diagonal stays low"),
+    ("reflected_path_repetition", "#003cc8",
+     "a phrase repeated on the other side: an off-diagonal stripe of Z*"),
+    ("anti_phase", "#ff00a0",
+     "left and right alternate (gait): a Z* stripe at half the cycle, low Z* diagonal"),
+    ("palindromic_anti_phase", "#78ff78",
+     "a phrase then its mirror backwards: a Z* stripe perpendicular to the axis"),
+)
+MOTIFS = tuple(k.name for k in MOTIF_TABLE)
+MOTIF_KINDS = {k.name: k for k in MOTIF_TABLE}
 
 
 @dataclass(frozen=True)

@@ -46,6 +46,7 @@ from PIL import Image, ImageDraw, ImageFont
 from PIL.PngImagePlugin import PngInfo
 
 from .errors import ParameterError
+from .motifs import MOTIF_TABLE
 from .spectra import (DEFAULT_TILE, SpectrumTile, block_mean_spectra, block_means,
                       clip_states, equivalent_angle)
 from .spectra.metrics import check_metric
@@ -395,14 +396,12 @@ def spectra_picture(spectra, *, view: str = "square", theta_max: float = DEFAULT
 
 # ---- motifs drawn on the triangle ------------------------------------------------
 
-#: One colour per motif, legible on red, cyan, black and white.
-MOTIF_COLOURS = {
-    "stillness": (255, 200, 0), "state_repetition": (255, 120, 0),
-    "path_repetition": (255, 255, 255), "palindromic_repetition": (180, 0, 255),
-    "symmetric": (0, 200, 0), "reflected_state_repetition": (0, 120, 255),
-    "reflected_path_repetition": (0, 60, 200), "anti_phase": (255, 0, 160),
-    "palindromic_anti_phase": (120, 255, 120),
-}
+def _rgb(colour: str) -> tuple[int, int, int]:
+    return tuple(int(colour[k:k + 2], 16) for k in (1, 3, 5))
+
+
+#: One colour per motif, from the motif table.
+MOTIF_COLOURS = {k.name: _rgb(k.colour) for k in MOTIF_TABLE}
 _ROW_H = 14
 
 

@@ -213,6 +213,9 @@ def create_app(service: BrowserService, *, warm: bool = True,
     def status(request: Request):
         return JSONResponse(service.status())
 
+    def motif_table(request: Request):
+        return JSONResponse(service.motif_table())
+
     def no_favicon(request: Request):
         return Response(status_code=204)
 
@@ -221,6 +224,7 @@ def create_app(service: BrowserService, *, warm: bool = True,
         Route("/clip/{name}", page("clip.html")),
         Route("/favicon.ico", no_favicon),
         Route("/api/status", status),
+        Route("/api/motifs", motif_table),
         Route("/api/clips", clips),
         Route("/api/clips/{name}", clip),
         Route("/api/clips/{name}/spectrum", spectrum_info),

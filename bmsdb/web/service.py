@@ -33,7 +33,7 @@ from PIL.PngImagePlugin import PngInfo
 
 from ..errors import BmsdbError, NotFoundError, ParameterError
 from ..kinematics import mirror_states
-from ..motifs import MOTIFS, analyse_clip
+from ..motifs import MOTIF_TABLE, MOTIFS, analyse_clip
 from ..picture import MAX_SIDE, ContrastMap, block_for, render_spectra, states_picture
 from ..retrieval import clip_motifs, motif_query, phrase_query
 from ..spectra import block_mean_spectra, clip_states, equivalent_angle, frame_distances
@@ -432,6 +432,12 @@ class BrowserService:
             cached = self.analyses.put(key, {**cached, "source": "analysis"})
         return cached
 
+    @staticmethod
+    def motif_table() -> dict:
+        """The motif vocabulary the page draws with: name, colour, help, descriptor slots."""
+        return {"motifs": [{"name": k.name, "colour": k.colour, "help": k.help,
+                            "descriptor_slots": list(k.descriptor_slots)} for k in MOTIF_TABLE]}
+
     # ---- queries ---------------------------------------------------------------------
     def phrase(self, name: str, start: int, end: int, *, reflected: bool = False,
                reversed: bool = False, tempo=(1.0, 1.0), top: int = 10) -> dict:
@@ -448,7 +454,7 @@ class BrowserService:
         fps = {}
         rows = []
         for hit in hits:
-            row = hit.to_dict()
+            row = {**hit.to_dict(), "confidence": round(hit.confidence, 4)}
             rate = fps.get(row["clip"]) or fps.setdefault(row["clip"], self.key(row["clip"]).fps)
             row.update({"start_s": round(row["start"] / rate, 3), "end_s": round(row["end"] / rate, 3)})
             rows.append(row)

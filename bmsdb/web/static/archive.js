@@ -24,7 +24,8 @@ async function refresh() {
   const seq = ++archive.seq;
   const error = document.getElementById("error");
   try {
-    const data = await bmsdb.json("/api/clips" + bmsdb.query(filterParams()));
+    const [data] = await Promise.all([bmsdb.json("/api/clips" + bmsdb.query(filterParams())),
+                                      bmsdb.loadMotifs()]);
     if (seq !== archive.seq) return;  // a newer request is on its way
     error.hidden = true;
     fillChoices(data);
@@ -39,7 +40,9 @@ async function refresh() {
 function fillChoices(data) {
   const motif = document.getElementById("motif");
   if (motif.options.length === 1) {
-    for (const m of data.motifs) motif.append(bmsdb.el("option", { value: m, text: bmsdb.motifLabel(m) }));
+    for (const m of data.motifs) {
+      motif.append(bmsdb.el("option", { value: m, text: bmsdb.motifLabel(m), title: bmsdb.MOTIF_HELP[m] || "" }));
+    }
   }
   archive.keys = data.metadata_keys;
   const key = document.getElementById("meta-key");
@@ -63,7 +66,8 @@ function motifChips(clip) {
   for (const m of clip.motifs) {
     box.append(bmsdb.el("span", {
       class: "chip", style: `--c: ${bmsdb.MOTIF_COLOURS[m.motif] || "#555"}`,
-      title: `${m.count} × ${bmsdb.motifLabel(m.motif)}, best score ${m.best_score.toFixed(2)}`,
+      title: `${m.count} × ${bmsdb.motifLabel(m.motif)}, best score ${m.best_score.toFixed(2)}: `
+        + (bmsdb.MOTIF_HELP[m.motif] || ""),
       text: bmsdb.motifLabel(m.motif),
     }));
   }

@@ -3,7 +3,6 @@
 // cross-spectrum against a hit. Everything comes from the JSON API.
 "use strict";
 
-const MOTIF_ORDER = Object.keys(bmsdb.MOTIF_COLOURS);
 // Poses the page holds at most per clip: longer clips come a sample every few frames.
 const MAX_POSES = 36000;
 
@@ -62,7 +61,7 @@ async function load() {
   const poses = Promise.all([info, posesOf(api)]);
   const tri = loadSpectrum(page.figures.tri, spectrumUrl("triangle"));
   const sq = loadSpectrum(page.figures.sq, spectrumUrl("square"));
-  const motifs = bmsdb.json(`${api}/motifs`);
+  const motifs = Promise.all([bmsdb.json(`${api}/motifs`), bmsdb.loadMotifs()]).then(([m]) => m);
   try {
     page.info = await info;
     showHeader(page.info);
@@ -359,7 +358,7 @@ const ROW_H = 15;
 
 function timelineRows() {
   const present = new Set((page.motifs ? page.motifs.motifs : []).map((m) => m.motif));
-  return ["segments", ...MOTIF_ORDER.filter((m) => present.has(m))];
+  return ["segments", ...bmsdb.MOTIFS.filter((m) => present.has(m))];
 }
 
 // The timeline spans the triangle's time axis, pixel for pixel.
@@ -542,7 +541,8 @@ function showHits(data) {
       bmsdb.el("td", {}, bmsdb.el("a", { href: where, class: "hit-link", text: h.clip + (h.clip === page.name ? " (here)" : "") })),
       bmsdb.el("td", { text: `${h.start_s.toFixed(2)}–${h.end_s.toFixed(2)} s` + (h.tempo !== 1 ? ` ×${h.tempo.toFixed(2)}` : "") }),
       bmsdb.el("td", { class: "num", text: h.score.toFixed(4) }),
-      bmsdb.el("td", { class: "num", text: `${h.distance_deg.toFixed(1)}°` }),
+      bmsdb.el("td", { class: "num", text: `${h.distance_deg.toFixed(1)}°`,
+        title: `confidence ${Math.round(100 * (h.confidence || 0))}%: how far under a typical place of the archive` }),
       bmsdb.el("td", {}, bmsdb.el("button", { type: "button", class: "cross-button", text: "cross",
         title: "cross-spectrum of this clip against the hit's clip",
         onclick: () => showCross(h.clip, [q.start, h.start]) }))));

@@ -1,4 +1,4 @@
-// Shared helpers of the bmsdb pages: API calls, formatting, motif colours.
+// Shared helpers of the bmsdb pages: API calls, formatting, the motif table.
 "use strict";
 
 class ApiError extends Error {
@@ -66,16 +66,23 @@ const bmsdb = {
   },
 
   // One colour per motif (DESIGN.md §4), the same on every page.
-  MOTIF_COLOURS: {
-    stillness: "#7f7f7f",
-    state_repetition: "#d62728",
-    path_repetition: "#ff7f0e",
-    palindromic_repetition: "#8c564b",
-    symmetric: "#17becf",
-    reflected_state_repetition: "#1f77b4",
-    reflected_path_repetition: "#2ca02c",
-    anti_phase: "#9467bd",
-    palindromic_anti_phase: "#e377c2",
+  // The motif table, as the server's /api/motifs serves it (one table in the
+  // library for pictures, pages and CLI help): names in order, colours, help.
+  MOTIFS: [],
+  MOTIF_COLOURS: {},
+  MOTIF_HELP: {},
+  loadMotifs() {
+    if (!this.motifTable) {
+      this.motifTable = this.json("/api/motifs").then((table) => {
+        for (const m of table.motifs) {
+          this.MOTIFS.push(m.name);
+          this.MOTIF_COLOURS[m.name] = m.colour;
+          this.MOTIF_HELP[m.name] = m.help;
+        }
+        return table.motifs;
+      });
+    }
+    return this.motifTable;
   },
 
   motifLabel(m) { return m.replace(/_/g, " "); },
