@@ -1,4 +1,4 @@
-"""Motifs: segment takes into phrases and find the paper's spectral motifs.
+"""Motifs: the paper's spectral motifs in a clip (segments: :mod:`bmsdb.segmentation`).
 
 Everything here is pure array code over a clip's spectra, given as equivalent
 angles in degrees (θ = 2·arccos(Z), 0° = identical): ``z_deg`` (N×N, Z) and
@@ -47,6 +47,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from .errors import ParameterError
+from .segmentation import segment
 
 @dataclass(frozen=True)
 class MotifKind:
@@ -106,9 +107,6 @@ class MotifParams:
     min_symmetric_s: float = 1.0
     anti_phase_window_s: float = 3.0
     anti_phase_margin_deg: float = 4.0
-    segment_kernel_s: float = 6.0
-    min_segment_s: float = 3.0
-    novelty_threshold: float = 0.5
 
     def __post_init__(self):
         for name, value in asdict(self).items():
@@ -591,62 +589,6 @@ def _chain(a: Finding, b: Finding) -> Finding:
                    partner_end=int(min(frames, end + lag)))
 
 
-# ---- segmentation --------------------------------------------------------------
-SEGMENT_FPS = 10.0   # phrases last seconds: their boundaries need no finer time
-
-
-def novelty(z_deg: np.ndarray, fps: float, kernel_s: float = 2.0) -> np.ndarray:
-    """Foote novelty along the identity axis: a Gaussian-tapered checkerboard kernel
-    slid along the diagonal of the similarity 1 − θ/90°. (N, N) -> (N,), in [0, 1].
-    Computed on block means at about SEGMENT_FPS and spread back to every frame."""
-    n = z_deg.shape[0]
-    step = max(1, int(round(fps / SEGMENT_FPS)))
-    m = -(-n // step)
-    sim = 1.0 - np.clip(z_deg, 0, 90) / 90.0
-    pad = m * step - n
-    if step > 1:   # block means: (m·step)² -> m²
-        sim = np.pad(sim, ((0, pad), (0, pad)), mode="edge")
-        sim = sim.reshape(m, step, m, step).mean(axis=(1, 3))
-    half = max(2, _frames(kernel_s / 2, fps / step))
-    x = np.arange(-half, half) + 0.5
-    taper = np.exp(-0.5 * (x / (0.5 * half)) ** 2)
-    checker = np.outer(np.sign(x), np.sign(x)) * np.outer(taper, taper)
-    checker /= np.abs(checker).sum()
-    padded = np.pad(sim, half, mode="reflect")
-    coarse = np.array([float((padded[t:t + 2 * half, t:t + 2 * half] * checker).sum())
-                       for t in range(m)])
-    coarse = np.clip(coarse, 0, None)
-    out = np.repeat(coarse, step)[:n]
-    return out / out.max() if out.max() > 0 else out
-
-
-def segment(z_deg: np.ndarray, fps: float, params: MotifParams | None = None) -> list[tuple[int, int]]:
-    """Phrases of a take: cut at novelty peaks at least ``min_segment_s`` apart.
-    (N, N) -> [(start, end)] covering 0..N."""
-    p = params or MotifParams()
-    n = z_deg.shape[0]
-    curve = novelty(z_deg, fps, p.segment_kernel_s)
-    gap = _frames(p.min_segment_s, fps)
-    # a plateau of the spread-back curve peaks at its middle
-    peaks = []
-    t = 1
-    while t < n - 1:
-        u = t
-        while u + 1 < n and curve[u + 1] == curve[t]:
-            u += 1
-        if curve[t] > curve[t - 1] and (u + 1 >= n or curve[u] > curve[u + 1]) \
-                and curve[t] >= p.novelty_threshold:
-            peaks.append((t + u) // 2)
-        t = u + 1
-    cuts: list[int] = []
-    for t in sorted(peaks, key=lambda t: -curve[t]):
-        if t < gap or n - t < gap or any(abs(t - c) < gap for c in cuts):
-            continue
-        cuts.append(t)
-    bounds = [0] + sorted(cuts) + [n]
-    return list(zip(bounds[:-1], bounds[1:]))
-
-
 # ---- descriptors -------------------------------------------------------------------
 DESCRIPTOR_LAGS_S = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0)
 #: 9 motifs × (coverage, best score) + Z and Z* lag profiles + rapidity: fixed length
@@ -747,7 +689,7 @@ def analyse_clip(clip, params: MotifParams | None = None, joints="paper",
         found = detect_motifs(z_deg, zs_deg, rapidity[w0:w1], rate, p)
         keep_lo, keep_hi = _window_core(w0, w1, windows, len(idx), rate)
         findings += [_shift(f, w0) for f in found if keep_lo <= f.start + w0 < keep_hi]
-        for a, b in segment(z_deg, rate, p):
+        for a, b in segment(z_deg, rate):
             if keep_lo <= a + w0 < keep_hi:
                 segments.append((a + w0, b + w0))
                 descriptors.append(descriptor(found, z_deg, zs_deg, rapidity[w0:w1], rate, a, b))

@@ -1,0 +1,138 @@
+"""Segmentation: where in a take the activity changes.
+
+Pure array code over a clip's Z as equivalent angles (degrees, N×N, at ``fps``).
+The self-similarity 1 − θ/90° is block-averaged to about ``SEGMENT_FPS``; Foote's
+novelty (a Gaussian-tapered checkerboard kernel slid along the identity axis) is
+computed at several kernel widths, since a change between two long bouts and
+one between short bouts show at different scales; each curve is normalised by
+its own robust spread and the curves are averaged. Near the ends of the take the
+kernel is cut to the part inside it and renormalised, so a boundary a second
+from an end is found like any other. A boundary is a peak that is the highest
+within ``min_gap_s`` and stands out from the curve's *local* statistics (median
+and spread over ``context_s`` around it) by ``threshold`` — not against the
+take's maximum, which one strong change (or an edge) would set for all.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ParameterError
+
+SEGMENT_FPS = 10.0   # phrases last seconds: their boundaries need no finer time
+
+
+@dataclass(frozen=True)
+class SegmentParams:
+    """Kernel widths (full width, seconds), the least gap between boundaries, the
+    window of local statistics and how far (in local spreads) a peak must stand out."""
+
+    kernels_s: tuple[float, ...] = (3.0, 6.0, 12.0)
+    min_gap_s: float = 3.0
+    context_s: float = 20.0
+    threshold: float = 1.0
+    edge_s: float = 1.0          # no boundary closer than this to an end
+
+    def __post_init__(self):
+        values = (*self.kernels_s, self.min_gap_s, self.context_s, self.threshold, self.edge_s)
+        if not self.kernels_s or not all(np.isfinite(v) and v > 0 for v in values):
+            raise ParameterError(f"segmentation parameters must be positive: {self}")
+
+
+def block_similarity(z_deg: np.ndarray, fps: float) -> tuple[np.ndarray, int]:
+    """1 − θ/90° block-averaged to about SEGMENT_FPS: (N, N) -> ((m, m), step)."""
+    n = z_deg.shape[0]
+    step = max(1, int(round(fps / SEGMENT_FPS)))
+    m = -(-n // step)
+    sim = 1.0 - np.clip(np.asarray(z_deg, dtype=np.float64), 0, 90) / 90.0
+    if step > 1:
+        pad = m * step - n
+        sim = np.pad(sim, ((0, pad), (0, pad)), mode="edge")
+        sim = sim.reshape(m, step, m, step).mean(axis=(1, 3))
+    return sim, step
+
+
+def checkerboard(half: int) -> np.ndarray:
+    """Foote's kernel, (2·half)², Gaussian taper, + on the two diagonal blocks."""
+    x = np.arange(-half, half) + 0.5
+    taper = np.exp(-0.5 * (x / (0.5 * half)) ** 2)
+    return np.outer(np.sign(x), np.sign(x)) * np.outer(taper, taper)
+
+
+def foote_novelty(sim: np.ndarray, half: int) -> np.ndarray:
+    """Novelty at every block of a similarity matrix (m, m) -> (m,); the kernel
+    is cut at the matrix's edges and rescaled so each side keeps its weight."""
+    m = sim.shape[0]
+    kernel = checkerboard(half)
+    sign = np.sign(kernel)
+    padded = np.full((m + 2 * half, m + 2 * half), np.nan)
+    padded[half:half + m, half:half + m] = sim
+    out = np.zeros(m)
+    for t in range(m):
+        block = padded[t:t + 2 * half, t:t + 2 * half]
+        inside = ~np.isnan(block)
+        plus, minus = inside & (sign > 0), inside & (sign < 0)
+        if not plus.any() or not minus.any():
+            continue
+        w = np.abs(kernel)
+        # mean similarity within the bouts minus the mean across them
+        within = (block[plus] * w[plus]).sum() / w[plus].sum()
+        across = (block[minus] * w[minus]).sum() / w[minus].sum()
+        out[t] = max(0.0, within - across)
+    return out
+
+
+def novelty_curves(z_deg: np.ndarray, fps: float, params: SegmentParams | None = None
+                   ) -> tuple[np.ndarray, int]:
+    """Novelty at each kernel width, at the block rate, each divided by its own
+    robust spread: (N, N) -> ((K, m), step)."""
+    p = params or SegmentParams()
+    sim, step = block_similarity(z_deg, fps)
+    rate = fps / step
+    curves = []
+    for width in p.kernels_s:
+        curve = foote_novelty(sim, max(2, int(round(width * rate / 2))))
+        spread = np.median(np.abs(curve - np.median(curve))) + 1e-9
+        curves.append(curve / spread)
+    return np.asarray(curves), step
+
+
+def pick_boundaries(curve: np.ndarray, rate: float, params: SegmentParams | None = None) -> list[int]:
+    """Peaks of a novelty curve (m,) at ``rate``: highest within the gap, over the
+    local median by ``threshold`` local spreads, not within ``edge_s`` of an end."""
+    p = params or SegmentParams()
+    m = curve.size
+    gap = max(1, int(round(p.min_gap_s * rate)))
+    context = max(gap, int(round(p.context_s * rate / 2)))
+    edge = int(round(p.edge_s * rate))
+    found = []
+    for t in range(edge, m - edge):
+        lo, hi = max(0, t - gap), min(m, t + gap + 1)
+        if curve[t] < curve[lo:hi].max() or (curve[lo:t] == curve[t]).any():
+            continue        # not the highest near it (the first of equals)
+        local = curve[max(0, t - context):t + context + 1]
+        centre = np.median(local)
+        spread = np.median(np.abs(local - centre)) + 1e-9
+        if curve[t] > centre + p.threshold * spread and curve[t] > 0:
+            found.append(t)
+    return found
+
+
+def segment(z_deg: np.ndarray, fps: float, params: SegmentParams | None = None
+            ) -> list[tuple[int, int]]:
+    """Phrases of a take: (N, N) Z angles at ``fps`` -> [(start, end)] covering 0..N,
+    frames at that rate."""
+    z_deg = np.asarray(z_deg)
+    if z_deg.ndim != 2 or z_deg.shape[0] != z_deg.shape[1]:
+        raise ParameterError(f"z_deg must be a square matrix, got shape {z_deg.shape}")
+    n = z_deg.shape[0]
+    if n < 4:
+        return [(0, n)] if n else []
+    p = params or SegmentParams()
+    curves, step = novelty_curves(z_deg, fps, p)
+    rate = fps / step
+    peaks = pick_boundaries(curves.mean(axis=0), rate, p)
+    cuts = [min(n - 1, t * step + step // 2) for t in peaks]
+    bounds = [0] + cuts + [n]
+    return [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
