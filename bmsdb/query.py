@@ -23,17 +23,18 @@ their starts lie at least s·(phrase length) apart (the matrix-profile
 convention for trivial matches is 1/4), so the cycles of a periodic phrase are
 repeats of their own. The query's own place is never a hit.
 
-Candidates come from the pose index's embeddings. Exact mode bounds every path
-in every clip with one matrix product: D_paper ≥ D_chordal / 2 per sample, and
-D_chordal = 1 − e·e', so the mean of (1 − e·e')/2 along a path (for ``band``,
-of the least such value in each sample's band) never exceeds its mean paper
-distance; paths are verified in order of that bound until no unverified one
+Exact mode bounds every path in every clip from the paper similarities of the
+samples with every frame (the spectra's compiled kernel, float32): the
+mean along a path (for ``band``, of the best frame in each sample's band),
+lowered by the float32 error's margin, never exceeds its mean paper distance;
+paths are verified in float64 in order of that bound until no unverified one
 can enter the top K, so exact mode returns what a scan of every path in every
-clip returns (tests/naive_query.py). Without a limit the scan keeps the lowest
-bounds of each tempo first and widens to every path under the K-th distance
-only when those did not settle the answer. Approximate mode estimates the bound
-with a few anchor samples, over the clips an IVF index names as their
-neighbours.
+clip returns (tests/naive_query.py). The bound is nearly the distance itself,
+so few paths are verified even when the K-th hit is far: natural repeats are.
+The scan keeps the lowest bounds of each tempo first and widens to every path
+under the K-th distance only when those did not settle the answer.
+Approximate mode estimates the bound with a few anchor samples, over the clips
+the pose index (faiss, on the chordal embedding) names as their neighbours.
 """
 from __future__ import annotations
 
@@ -194,19 +195,27 @@ def band_windows(phrase: Phrase, rate: float = ANALYSIS_FPS) -> tuple[np.ndarray
     return lo, hi
 
 
+def _cross(phrase: Phrase, states: np.ndarray, rows: np.ndarray, dense=None):
+    """The exact cross-spectrum of the samples at the given rows: (z, where) with
+    z[m, where[...]] the similarity of sample m with rows[...]; from ``dense``
+    (M, R) float64 when the caller has every row already."""
+    if dense is not None:
+        return dense, rows
+    needed, where = np.unique(rows, return_inverse=True)
+    return similarity(phrase.samples, states[needed].astype(np.float64)), where.reshape(rows.shape)
+
+
 def path_distances(phrase: Phrase, states: np.ndarray, pos: np.ndarray, tempo_idx: np.ndarray,
-                   starts: np.ndarray) -> np.ndarray:
+                   starts: np.ndarray, dense=None) -> np.ndarray:
     """Mean paper distance along K paths (tempo index, start row) through ``states``
     (R, J, 4): the exact cross-spectrum of the samples against the rows the paths
     touch, read along each path. -> (K,)."""
     rows = starts[:, None] + pos[tempo_idx]                          # (K, M)
-    needed, where = np.unique(rows, return_inverse=True)
-    z = similarity(phrase.samples, states[needed].astype(np.float64))   # (M, U)
-    where = where.reshape(rows.shape)
+    z, where = _cross(phrase, states, rows, dense)
     return 1.0 - z[np.arange(rows.shape[1])[None, :], where].mean(axis=1)
 
 
-def band_distances(phrase: Phrase, states: np.ndarray, starts: np.ndarray
+def band_distances(phrase: Phrase, states: np.ndarray, starts: np.ndarray, dense=None
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The band variant at K start rows: mean over samples of the least paper
     distance in each sample's band. -> (distance (K,), first and last row offset
@@ -215,9 +224,8 @@ def band_distances(phrase: Phrase, states: np.ndarray, starts: np.ndarray
     width = int((hi - lo).max()) + 1
     cols = lo[:, None] + np.minimum(np.arange(width)[None, :], (hi - lo)[:, None])   # (M, W)
     rows = starts[:, None, None] + cols[None]                                       # (K, M, W)
-    needed, where = np.unique(rows, return_inverse=True)
-    z = similarity(phrase.samples, states[needed].astype(np.float64))              # (M, U)
-    best = z[np.arange(lo.size)[None, :, None], where.reshape(rows.shape)]          # (K, M, W)
+    z, where = _cross(phrase, states, rows, dense)
+    best = z[np.arange(lo.size)[None, :, None], where]                              # (K, M, W)
     pick = best.argmax(axis=2)
     chosen = np.take_along_axis(cols[None].repeat(starts.size, 0), pick[..., None], 2)[..., 0]
     dist = 1.0 - np.take_along_axis(best, pick[..., None], 2)[..., 0].mean(axis=1)
@@ -238,27 +246,27 @@ def _greedy(phrase, index, clip, tempos, t0, span, dist) -> list[Hit]:
         start[sel] = idx[t0[sel]]
         end[sel] = idx[np.minimum(t0[sel] + span[sel], idx.size - 1)] + 1
     order = np.lexsort((tempos, start, clip, np.round(dist, 12)))
+    rank = np.empty(order.size, np.int64)
+    rank[order] = np.arange(order.size)
+    alive = np.ones(order.size, bool)
     if phrase.own_clip is not None and phrase.own_frames is not None:
         a, b = phrase.own_frames
-        own = (clip == phrase.own_clip) & (start < b) & (a < end)
-        order = order[~own[order]]
+        alive &= ~((clip == phrase.own_clip) & (start < b) & (a < end))
     kept: list[Hit] = []
-    for k in order:
+    while len(kept) < phrase.top and alive.any():
+        k = int(np.argmin(np.where(alive, rank, order.size)))
         c, s, e = int(clip[k]), int(start[k]), int(end[k])
-        if any(h.clip_id == c and _too_close(phrase, index.entries[c].fps, s, e, h) for h in kept):
-            continue
         kept.append(Hit(c, index.entries[c].name, s, e, float(dist[k]), float(tempos[k]),
                         phrase.reflected, phrase.reversed))
-        if len(kept) == phrase.top:
-            break
+        alive &= ~((clip == c) & _too_close(phrase, index.entries[c].fps, start, end, kept[-1]))
     return kept
 
 
-def _too_close(phrase: Phrase, fps: float, start: int, end: int, hit: Hit) -> bool:
-    """Is [start, end) the same repeat as a kept hit of the same clip?"""
+def _too_close(phrase: Phrase, fps: float, start, end, hit: Hit):
+    """Which of [start, end) (arrays) are the same repeat as a kept hit of their clip?"""
     if phrase.spacing is None:
-        return start < hit.end and hit.start < end
-    return abs(start - hit.start) < phrase.spacing * phrase.duration * fps
+        return (start < hit.end) & (hit.start < end)
+    return np.abs(start - hit.start) < phrase.spacing * phrase.duration * fps
 
 
 def forward_max(x: np.ndarray, width: int) -> np.ndarray:
@@ -273,14 +281,24 @@ def forward_max(x: np.ndarray, width: int) -> np.ndarray:
     return out
 
 
-def _bounds(phrase: Phrase, inner: np.ndarray, sample_rows: np.ndarray):
+#: dense paper similarities are float32: a bound read from them is lowered by this
+DENSE_SLACK = 1e-5
+
+
+def paper_rows(samples: np.ndarray, states: np.ndarray) -> np.ndarray:
+    """Paper similarity Σⱼ|qⱼ·pⱼ|/J of samples (S, J, 4) against rows (G, J, 4),
+    float32 (the spectra's compiled kernel). -> (S, G)."""
+    return similarity(samples, states, dtype=np.float32)
+
+
+def _bounds(phrase: Phrase, sim: np.ndarray, sample_rows: np.ndarray):
     """Lower bounds of every path's mean paper distance (over all samples; an
-    estimate over a few anchors), from inner products of samples with embedded
-    frames, inner (S, G) for the samples ``sample_rows``: bound = mean of
-    (1 − e_m·e_row) / 2, D_paper ≥ D_chordal / 2. Yields (tempo index, span in
-    rows, bound per start row) for each tempo (the band variant: one, the band
-    taking each sample's best row)."""
-    g = inner.shape[1]
+    estimate over a few anchors), from the float32 paper similarities of the
+    samples ``sample_rows`` with every row, sim (S, G): bound = 1 − mean
+    similarity − DENSE_SLACK. Yields (tempo index, span in rows, bound per start
+    row) for each tempo (the band variant: one, each sample taking the best row
+    of its band)."""
+    g = sim.shape[1]
     if phrase.variant == "band":
         lo, hi = band_windows(phrase)
         span = int(hi.max())
@@ -289,8 +307,8 @@ def _bounds(phrase: Phrase, inner: np.ndarray, sample_rows: np.ndarray):
             return
         acc = np.zeros(length, np.float32)
         for k, m in enumerate(sample_rows):
-            acc += forward_max(inner[k], int(hi[m] - lo[m]) + 1)[lo[m]:lo[m] + length]
-        yield 0, span, (1.0 - acc / len(sample_rows)) / 2.0
+            acc += forward_max(sim[k], int(hi[m] - lo[m]) + 1)[lo[m]:lo[m] + length]
+        yield 0, span, 1.0 - acc / len(sample_rows) - DENSE_SLACK
         return
     pos = path_offsets(phrase)
     for t in range(pos.shape[0]):
@@ -300,8 +318,8 @@ def _bounds(phrase: Phrase, inner: np.ndarray, sample_rows: np.ndarray):
             continue
         acc = np.zeros(length, np.float32)
         for k, m in enumerate(sample_rows):
-            acc += inner[k, pos[t, m]:pos[t, m] + length]
-        yield t, span, (1.0 - acc / len(sample_rows)) / 2.0
+            acc += sim[k, pos[t, m]:pos[t, m] + length]
+        yield t, span, 1.0 - acc / len(sample_rows) - DENSE_SLACK
 
 
 @dataclass
@@ -313,13 +331,13 @@ class _Candidates:
     typical: float          # a typical path's distance (for confidence)
 
 
-def _bounded_starts(phrase: Phrase, inner: np.ndarray, sample_rows: np.ndarray,
+def _bounded_starts(phrase: Phrase, sim: np.ndarray, sample_rows: np.ndarray,
                     end_of: np.ndarray, limit: float, head: int | None) -> _Candidates:
     """Path starts whose bound is under the limit and inside one clip; with
     ``head``, only the lowest ``head`` bounds of each tempo (``floor`` says where
     the cut fell)."""
     tempos, starts, bounds, floor, typical = [], [], [], np.inf, []
-    for t, span, bound in _bounds(phrase, inner, sample_rows):
+    for t, span, bound in _bounds(phrase, sim, sample_rows):
         rows = np.flatnonzero(bound <= limit + 1e-6)
         rows = rows[rows + span < end_of[rows]]                 # inside one clip
         typical.append(float(np.median(bound[rows[::max(1, rows.size // 4096)]])) if rows.size else np.inf)
@@ -330,8 +348,7 @@ def _bounded_starts(phrase: Phrase, inner: np.ndarray, sample_rows: np.ndarray,
         tempos.append(np.full(rows.size, t))
         starts.append(rows)
         bounds.append(bound[rows])
-    # 2·bound is the chordal distance, which is at least the paper distance
-    typical = 2.0 * float(np.median(typical)) if typical else np.inf
+    typical = float(np.median(typical)) + DENSE_SLACK if typical else np.inf
     if not starts:
         return _Candidates(np.zeros(0, np.intp), np.zeros(0, np.int64), np.zeros(0), np.inf, typical)
     return _Candidates(np.concatenate(tempos), np.concatenate(starts),
@@ -360,43 +377,45 @@ def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[
         return []
     limit = np.inf if phrase.max_deg is None else float(distance_from_angle(phrase.max_deg))
     clip_of, start_of, end_of = index.row_tables()
-    samples = embed(phrase.samples, dtype=np.float32)
+    dense = None
     if exact:
         rows = None
         sample_rows = np.arange(phrase.samples.shape[0])
-        inner = samples @ index.embeddings().T
+        # float64: the bounds' matrix is then the exact cross-spectrum, read again to verify
+        sim = similarity(phrase.samples, index.states)
+        dense = sim
         region_end = end_of
     else:
         sample_rows = np.unique(np.linspace(0, phrase.samples.shape[0] - 1, APPROX_ANCHORS)
                                 .round().astype(int))
         if index.factory == "Flat":
-            # a flat index is one matrix product: anchors against every frame
+            # a flat index is one product per joint: anchors against every frame
             rows, region_end = None, end_of
-            inner = samples[sample_rows] @ index.embeddings().T
+            sim = paper_rows(phrase.samples[sample_rows], index.states)
         else:
             rows = _candidate_rows(phrase, index, sample_rows)
             if rows.size == 0:
                 return []
-            inner = samples[sample_rows] @ index.embeddings()[rows].T
+            sim = paper_rows(phrase.samples[sample_rows], index.states[rows])
             # compressed rows: a path may not run past the end of its clip's range
             region_end = np.searchsorted(rows, end_of[rows], side="left")
     cut = limit if exact else limit * APPROX_SLACK
     head = max(MIN_HEAD, HEAD_PER_TOP * phrase.top)
-    found = _bounded_starts(phrase, inner, sample_rows, region_end, cut, head)
+    found = _bounded_starts(phrase, sim, sample_rows, region_end, cut, head)
     if rows is not None:
         found.start = rows[found.start]
-    hits = _verify_lazily(phrase, index, found, clip_of, start_of, limit)
+    hits = _verify_lazily(phrase, index, found, clip_of, start_of, limit, dense)
     settled = len(hits) == phrase.top and hits[-1].distance + 1e-9 < found.floor
     if np.isfinite(found.floor) and not settled:
         # the head did not settle it: every path under the K-th distance found so far
         if len(hits) == phrase.top:
             cut = min(cut, hits[-1].distance * (1.0 if exact else APPROX_SLACK))
         typical = found.typical
-        found = _bounded_starts(phrase, inner, sample_rows, region_end, cut, None)
+        found = _bounded_starts(phrase, sim, sample_rows, region_end, cut, None)
         found.typical = typical
         if rows is not None:
             found.start = rows[found.start]
-        hits = _verify_lazily(phrase, index, found, clip_of, start_of, limit)
+        hits = _verify_lazily(phrase, index, found, clip_of, start_of, limit, dense)
     return [replace(h, confidence=_confidence(h.distance, found.typical)) for h in hits]
 
 
@@ -406,7 +425,7 @@ def _confidence(distance: float, typical: float) -> float:
     return float(np.clip(1.0 - distance / typical, 0.0, 1.0))
 
 
-def _verify_lazily(phrase, index, found: _Candidates, clip_of, start_of, limit):
+def _verify_lazily(phrase, index, found: _Candidates, clip_of, start_of, limit, dense=None):
     """Exact distances in order of bound, stopping once the top K cannot change:
     every unverified candidate's distance is at least its bound, which exceeds
     the K-th kept distance (for approximate mode, the same rule on estimates)."""
@@ -431,7 +450,8 @@ def _verify_lazily(phrase, index, found: _Candidates, clip_of, start_of, limit):
         if lo >= order.size and order.size < total:   # the head was not enough
             rest = np.setdiff1d(np.arange(total), order, assume_unique=True)
             order = np.concatenate([order, rest[np.argsort(bounds[rest])]])
-        verified.append(_verify(phrase, index.states, found.tempo[batch], found.start[batch], limit))
+        verified.append(_verify(phrase, index.states, found.tempo[batch], found.start[batch], limit,
+                                dense))
         done += 1
         if done == next_check or lo >= order.size:   # re-rank now and then: O(n log n) in all
             next_check *= 2
@@ -439,17 +459,17 @@ def _verify_lazily(phrase, index, found: _Candidates, clip_of, start_of, limit):
     return _ranked(phrase, index, verified, clip_of, start_of)
 
 
-def _verify(phrase, states, tempo_idx, starts, limit):
+def _verify(phrase, states, tempo_idx, starts, limit, dense=None):
     """Exact distances of candidate paths, those under the limit:
     (tempo, first row, span, distance) arrays."""
     if phrase.variant == "band":
-        d, first, last = band_distances(phrase, states, starts)
+        d, first, last = band_distances(phrase, states, starts, dense)
         length = phrase.offsets[-1] * ANALYSIS_FPS
         tempo = length / np.maximum(last - first, 1)
         first, span = starts + first, last - first
     else:
         pos = path_offsets(phrase)
-        d = path_distances(phrase, states, pos, tempo_idx, starts)
+        d = path_distances(phrase, states, pos, tempo_idx, starts, dense)
         tempo = np.asarray(phrase.tempos)[tempo_idx]
         first, span = starts, pos[tempo_idx].max(axis=1)
     good = np.flatnonzero(d <= limit)
