@@ -283,6 +283,8 @@ def forward_max(x: np.ndarray, width: int) -> np.ndarray:
 
 #: dense paper similarities are float32: a bound read from them is lowered by this
 DENSE_SLACK = 1e-5
+#: up to this many sample-row pairs exact mode keeps the float64 cross-spectrum to verify from
+DENSE_LIMIT = 8_000_000
 
 
 def paper_rows(samples: np.ndarray, states: np.ndarray) -> np.ndarray:
@@ -381,9 +383,11 @@ def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[
     if exact:
         rows = None
         sample_rows = np.arange(phrase.samples.shape[0])
-        # float64: the bounds' matrix is then the exact cross-spectrum, read again to verify
-        sim = similarity(phrase.samples, index.states)
-        dense = sim
+        if phrase.samples.shape[0] * index.states.shape[0] <= DENSE_LIMIT:
+            # float64: the bounds' matrix is then the exact cross-spectrum, read again to verify
+            sim = dense = similarity(phrase.samples, index.states)
+        else:
+            sim = paper_rows(phrase.samples, index.states)
         region_end = end_of
     else:
         sample_rows = np.unique(np.linspace(0, phrase.samples.shape[0] - 1, APPROX_ANCHORS)
