@@ -6,7 +6,7 @@ from typing import Optional
 import typer
 
 from bmsdb.errors import ParameterError
-from bmsdb.query import DEFAULT_MAX_DEG, parse_tempo
+from bmsdb.query import parse_tempo
 
 from ..main import store_of
 from ..output import print_fields, print_json, print_table
@@ -38,7 +38,7 @@ def _frames(start, end, from_s, to_s, fps):
 
 @query_app.command("phrase")
 def query_phrase(ctx: typer.Context,
-                 clip: str = typer.Argument(..., help="Archive clip name (or an AMC file)."),
+                 clip: str = typer.Argument(..., help="Archive clip name (or a motion file)."),
                  start: Optional[int] = typer.Option(None, "--start", help="First frame (0-based)."),
                  end: Optional[int] = typer.Option(None, "--end", help="End frame (exclusive)."),
                  from_s: Optional[float] = typer.Option(None, "--from", help="Start in seconds."),
@@ -46,11 +46,18 @@ def query_phrase(ctx: typer.Context,
                  reflected: bool = typer.Option(False, "--reflected",
                                                 help="Find the phrase mirrored (left and right swapped)."),
                  reversed_: bool = typer.Option(False, "--reversed", help="Find it played backwards."),
-                 tempo: str = typer.Option("1", "--tempo", metavar="LOW-HIGH",
-                                           help="Tempo range of hits, e.g. 0.75-1.33 (1.25 = faster)."),
-                 top: int = typer.Option(10, "--top", help="How many hits."),
-                 max_deg: float = typer.Option(DEFAULT_MAX_DEG, "--max-deg",
-                                               help="Largest mean equivalent angle of a hit."),
+                 tempo: str = typer.Option("0.8-1.25", "--tempo", metavar="LOW-HIGH",
+                                           help="Tempo range of hits (1.25 = faster); 1 for the "
+                                                "same tempo only."),
+                 top: int = typer.Option(10, "--top", help="How many hits: the best ones, "
+                                                          "whatever their distance."),
+                 max_deg: Optional[float] = typer.Option(None, "--max-deg",
+                                                         help="Keep only hits within this mean "
+                                                              "equivalent angle (default: no cap)."),
+                 variant: str = typer.Option("paths", "--variant", metavar="NAME",
+                                             help="paths: uniform tempo along each hit; band: "
+                                                  "each step's tempo free within the range "
+                                                  "(timing that varies, as people repeat)."),
                  exact: Optional[bool] = typer.Option(None, "--exact/--approximate",
                                                       help="Default: exact on flat indexes."),
                  json: bool = typer.Option(False, "--json", help="Print JSON.")):
@@ -62,13 +69,14 @@ def query_phrase(ctx: typer.Context,
             fps = _clip_fps(archive, clip)
             s, e = _frames(start, end, from_s, to_s, fps)
             hits = phrase_query(archive, clip, s, e, reflected=reflected, reversed=reversed_,
-                                tempo=parse_tempo(tempo), top=top, exact=exact, max_deg=max_deg)
+                                tempo=parse_tempo(tempo), top=top, exact=exact, max_deg=max_deg,
+                                variant=variant)
         rows = [h.to_dict() for h in hits]
         if json:
             print_json({"hits": rows})
         else:
-            print_table(rows, ["clip", "start", "end", "score", "distance_deg", "tempo",
-                               "reflected", "reversed"])
+            print_table(rows, ["clip", "start", "end", "score", "distance_deg", "confidence",
+                               "tempo", "reflected", "reversed"])
 
 
 def _clip_fps(archive, clip) -> float:
