@@ -354,8 +354,6 @@ def main():
     args = parser.parse_args()
     takes = load_takes(Path(args.mocap6), Path(args.cmu))
     retrieval(takes)
-    if os.environ.get("BENCH_ONLY_RETRIEVAL"):
-        return
     segmentation(takes)
     motifs_per_bout(takes)
 
