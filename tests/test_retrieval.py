@@ -64,11 +64,14 @@ def test_ingest_stores_motifs_and_builds_the_index(archive):
 
 
 def test_phrase_query_over_the_archive(archive):
-    hits = phrase_query(archive, "07_01", 20, 85, reflected=True, tempo=(0.8, 1.25))
+    # hits within 20° and apart (the K best, whatever their distance, is the
+    # default now: the far ones are other phrases, not this test's subject)
+    hits = phrase_query(archive, "07_01", 20, 85, reflected=True, tempo=(0.8, 1.25),
+                        max_deg=20.0, spacing=None)
     # the walk's mirror holds the phrase mirrored exactly, in its very place
     assert hits[0].clip == "07_90" and abs(hits[0].start - 20) <= 4 and hits[0].score > 0.9999
     assert all(abs(((h.start - 20) / 130) % 1 - 0.5) < 0.15 for h in hits if h.clip == "07_01")
-    plain = phrase_query(archive, "07_01", 20, 85)
+    plain = phrase_query(archive, "07_01", 20, 85, max_deg=20.0, spacing=None)
     assert all(h.clip != "07_90" or abs(((h.start - 20) / 130) % 1 - 0.5) < 0.15 for h in plain)
     with pytest.raises(ParameterError):
         phrase_query(archive, "07_01", 300, 400)          # past the end of the clip

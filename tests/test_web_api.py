@@ -269,7 +269,7 @@ def test_reflected_phrase_query_matches_the_library(client, archive):
     assert first["start_s"] == pytest.approx(first["start"] / 120, abs=1e-3)
     assert data["query"] == {"clip": "07_01", "start": 40, "end": 100, "start_s": 0.333,
                              "end_s": 0.833, "reflected": True, "reversed": False,
-                             "tempo": [1.0, 1.0], "top": 10}
+                             "tempo": [0.8, 1.25], "top": 10}  # the default tempo range
     plain = get_json(client, "/api/query/phrase?clip=07_01&start=40&end=100&tempo=0.8-1.25&top=3")
     assert len(plain["hits"]) <= 3 and not any(h["reflected"] for h in plain["hits"])
 

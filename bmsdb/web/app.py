@@ -86,7 +86,7 @@ def _where(request: Request) -> list[tuple[str, str]]:
 
 
 def _tempo(request: Request) -> tuple[float, float]:
-    text = request.query_params.get("tempo") or "1"
+    text = request.query_params.get("tempo") or "0.8-1.25"
     low, high = parse_tempo(text)
     if not (math.isfinite(low) and math.isfinite(high) and 0.25 <= low <= high <= 4.0):
         raise ParameterError(f"tempo {text!r}: give LOW-HIGH with 0.25 <= LOW <= HIGH <= 4")

@@ -440,7 +440,7 @@ class BrowserService:
 
     # ---- queries ---------------------------------------------------------------------
     def phrase(self, name: str, start: int, end: int, *, reflected: bool = False,
-               reversed: bool = False, tempo=(1.0, 1.0), top: int = 10) -> dict:
+               reversed: bool = False, tempo=(0.8, 1.25), top: int = 10) -> dict:
         """Repeats of frames [start, end) of a clip across the archive."""
         key = self.key(name)  # a name the catalogue knows: never a path to read
         if not 0 <= start < end <= key.frames:
