@@ -17,14 +17,10 @@ import typer
 from typer.core import TyperCommand, TyperGroup
 
 try:  # typer >= 0.22 carries its own click; older ones use the click package
-    from typer._click.exceptions import ClickException as _TyperClickException
+    from typer._click.exceptions import ClickException as _ClickException
 except ImportError:  # pragma: no cover - depends on the typer release
-    _TyperClickException = None
-try:
     from click.exceptions import ClickException as _ClickException
-except ImportError:  # pragma: no cover
-    _ClickException = None
-USAGE_ERRORS = tuple(e for e in (_TyperClickException, _ClickException) if e is not None)
+USAGE_ERRORS = (_ClickException,)
 
 #: Every command: its name -> (the module in cli/commands/ whose ``register(app)``
 #: defines it, the line ``bmsdb --help`` shows for it). A new command goes into a

@@ -1,6 +1,12 @@
 """Crash survival: ``bmsdb ingest``, ``rm`` and ``index rebuild`` killed with
 SIGKILL at random (seeded) moments, ``check --repair`` after every kill, and
-the archive checked to be whole each time.
+the archive checked to be whole each time. A kill at a random moment may miss
+(the command ended first) or land before the command changed anything (on a
+loaded machine, often during its imports), so once the random moments are
+spent, the loop goes on killing at random kill points (see below: after at
+least one rename, unlink or commit) until every quota is met: the kills of each
+command and those that landed mid-work. The quotas are met by construction,
+whatever the machine is doing.
 
 After each repair: every clip a finished command reported ingested reads back
 bit-identical to its AMC file; nothing is half-present (no row without its
@@ -178,12 +184,24 @@ def run_and_kill(args: list[str], kill_after: float | None, prefix=BMSDB, env=No
                                env=env)
     try:
         out, err = process.communicate(timeout=kill_after)
-        killed = False
     except subprocess.TimeoutExpired:
         os.killpg(process.pid, signal.SIGKILL)
         out, err = process.communicate()
-        killed = process.returncode == -signal.SIGKILL
+    # killed by the timeout here, or by a kill point of the KILL_POINTS wrapper
+    killed = process.returncode == -signal.SIGKILL
     return Outcome(killed, time.monotonic() - started, process.returncode, out, err)
+
+
+def run_to_kill_point(args: list[str], at: int) -> Outcome:
+    """Run ``bmsdb ARGS`` through the KILL_POINTS wrapper, killed just before
+    its ``at``-th rename, unlink or commit (never if ``at`` is 0)."""
+    return run_and_kill(args, None, prefix=[sys.executable, "-c", KILL_POINTS],
+                        env={**os.environ, "BMSDB_KILL_AT": str(at)})
+
+
+def kill_points_of(outcome: Outcome) -> int:
+    """How many kill points a finished run of the KILL_POINTS wrapper passed."""
+    return int(outcome.stderr.rsplit("kill points: ", 1)[1].split()[0])
 
 
 def repair(store: Path, context: str) -> dict:
@@ -206,6 +224,7 @@ class CrashStats:
     repairs: dict = field(default_factory=dict)   # problem kind -> times repaired
     reported: int = 0        # clips reported ingested by a finished command
     mid_work: int = 0        # kills after the command had changed something
+    at_points: int = 0       # kills at a kill point (once the random moments were done)
     lost_unreported: int = 0  # clips of killed ingests absent after the repair
 
     @property
@@ -215,8 +234,11 @@ class CrashStats:
 
 def crash_loop(workdir: Path, kills: int = KILLS, seed: int = SEED, max_clips: int = 6,
                log=None) -> CrashStats:
-    """Kill random commands at random moments until ``kills`` kills happened,
-    repairing and checking the archive after each command."""
+    """Kill random commands at random moments until ``kills`` kills happened
+    (or ``kills`` commands were run at a moment), then at random kill points
+    until there are ``kills`` kills, ``kills // 10`` of each command, and
+    ``kills // 10`` that landed mid-work; repair and check the archive after
+    each command."""
     rng = random.Random(seed)
     store = workdir / "archive"
     pool = make_variants(workdir / "in", per_source=max(20, kills + 10))
@@ -228,17 +250,21 @@ def crash_loop(workdir: Path, kills: int = KILLS, seed: int = SEED, max_clips: i
     present: set[str] = set()     # in the archive, as last seen or reported
     stats = CrashStats()
     durations: dict[str, float] = {}
+    points: dict[str, int] = {}   # kill points the measured run of each kind passed
     # import and open: kills before this hit nothing (the quicker of two runs)
     startup = min(run_and_kill(["--store", str(store), "index", "status", "--json"], None).seconds
                   for _ in range(2))
-    each = max(1, kills // 10)   # and at least this many kills of each command
+    each = max(1, kills // 10)   # and at least this many kills of each command,
+    mid_work = max(1, kills // 10)   # and of all kills, after a change
     step = 0
-    while stats.total_kills < kills or min(stats.kills.values()) < each:
+    while stats.total_kills < kills or min(stats.kills.values()) < each \
+            or stats.mid_work < mid_work:
         step += 1
         assert step < 6 * kills, f"seed {seed}: too few kills landed ({stats})"
         lacking = [k for k, n in stats.kills.items() if n < each]
+        moments_done = stats.total_kills >= kills or step > kills
         weights = [5, 3 if present else 0, 2]
-        if stats.total_kills >= kills:   # only the commands still short of kills
+        if moments_done and lacking:     # only the commands still short of kills
             weights = [w if k in lacking else 0 for k, w in zip(stats.kills, weights)]
             if not any(weights):         # rm lacks kills, and there is nothing to remove
                 weights[0] = 1
@@ -261,20 +287,32 @@ def crash_loop(workdir: Path, kills: int = KILLS, seed: int = SEED, max_clips: i
             args = ["index", "rebuild", "--json"]
             key = "rebuild"
         measured = durations.get(key)
-        # The first run of each kind is measured; later ones die at a moment drawn
-        # from that run time, mostly after the imports (which no kill can hurt).
-        delay = None if measured is None else rng.uniform(min(0.85 * startup, 0.7 * measured),
-                                                          1.05 * measured)
-        outcome = run_and_kill(["--store", str(store)] + args, delay)
+        command = ["--store", str(store)] + args
+        if measured is None:
+            # The first run of each kind is measured: its time and its kill points.
+            outcome, how = run_to_kill_point(command, 0), "measured"
+        elif not moments_done:
+            # Later ones die at a moment drawn from the last run time of their kind,
+            # mostly after the imports (which no kill can hurt).
+            delay = rng.uniform(min(0.85 * startup, 0.7 * measured), 1.05 * measured)
+            outcome, how = run_and_kill(command, delay), f"at {delay:.2f}s"
+        else:
+            # Then, while a quota is short, at a kill point after the first (a batch
+            # may pass fewer points than the measured one: then it ends).
+            at = rng.randint(min(2, points[key]), points[key])
+            outcome, how = run_to_kill_point(command, at), f"at point {at}"
         context = f"seed {seed} step {step}: {kind} {args[1:]} killed={outcome.killed} " \
-                  f"after {outcome.seconds:.2f}s"
+                  f"{how}, after {outcome.seconds:.2f}s"
         if not outcome.killed:
             assert outcome.code == 0, (context, outcome.stderr)
             assert "Traceback" not in outcome.stderr, (context, outcome.stderr)
-            durations.setdefault(key, outcome.seconds)
+            durations[key] = outcome.seconds   # the machine's pace, as it is now
+            if measured is None:
+                points[key] = kill_points_of(outcome)
             stats.finished[kind] += 1
         else:
             stats.kills[kind] += 1
+            stats.at_points += how.startswith("at point")
         printed = outcome.json()
         if kind == "ingest":
             if printed is not None:   # it said what it ingested: those must be there
@@ -367,15 +405,12 @@ def kill_points(base: Path, work: Path, args: list[str], references, expected,
     def run(at: int):
         store = work / f"kill-{at}"
         shutil.copytree(base, store)
-        outcome = run_and_kill(["--store", str(store)] + args, None,
-                               prefix=[sys.executable, "-c", KILL_POINTS],
-                               env={**os.environ, "BMSDB_KILL_AT": str(at)})
-        return store, outcome
+        return store, run_to_kill_point(["--store", str(store)] + args, at)
 
     # a run that is never killed counts the points and must end as expected
     store, outcome = run(0)
     assert outcome.code == 0, outcome.stderr
-    count = int(outcome.stderr.rsplit("kill points: ", 1)[1].split()[0])
+    count = kill_points_of(outcome)
     assert set(assert_whole(store, references, f"{args[0]} not killed")) == expected[-1]
     shutil.rmtree(store)
     # the killed runs two at a time (the machine has two cores); their repairs
