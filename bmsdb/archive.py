@@ -28,7 +28,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import timezone
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import TYPE_CHECKING, Callable, Iterable
 
 from sqlalchemy import delete, select
 from sqlalchemy.exc import SQLAlchemyError
@@ -45,6 +45,9 @@ from .store.catalogue import Catalogue, database_error, describe_url, enable_wal
 from .store.folder import ArchiveFolder
 from .store.models import Clip as ClipRow
 from .store.motif_rows import analysed_clip_ids, store_motifs
+
+if TYPE_CHECKING:  # annotations only: the check is imported where it runs
+    from .store.check import CheckReport
 
 #: progress(done, total, item): called by long operations after each step.
 Progress = Callable[[int, int, str], None]

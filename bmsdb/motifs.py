@@ -143,16 +143,6 @@ class Finding:
                 "partner_end": None if self.partner_end is None else int(self.partner_end),
                 "period": None if self.period is None else round(float(self.period), 3)}
 
-    def rescaled(self, factor: float, frames: int) -> "Finding":
-        """The same finding at another frame rate (frames multiplied by factor)."""
-        def at(x):
-            return None if x is None else int(min(frames, max(0, round(x * factor))))
-        return replace(self, start=at(self.start), end=max(at(self.start) + 1, at(self.end)),
-                       partner_start=at(self.partner_start),
-                       partner_end=None if self.partner_end is None else max(
-                           at(self.partner_start) + 1, at(self.partner_end)),
-                       period=None if self.period is None else self.period * factor)
-
 
 # ---- small array helpers ------------------------------------------------------
 def _smooth(x: np.ndarray, width: int) -> np.ndarray:

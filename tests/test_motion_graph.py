@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import shutil
 import subprocess
 import sys
 
@@ -13,9 +12,8 @@ import numpy as np
 import pytest
 
 import bmsdb
-from bmsdb.errors import BmsdbError, FormatVersionError, ParameterError, ParseError
-from bmsdb.kinematics import local_quaternions
-from bmsdb.motion_graph import (FORMAT, VERSION, Edge, MotionGraph, Node, Segment, amc_values,
+from bmsdb.errors import FormatVersionError, ParameterError, ParseError
+from bmsdb.motion_graph import (FORMAT, VERSION, MotionGraph, Segment, amc_values,
                                 bone_angles, build_motion_graph, euler_from_matrix,
                                 graph_of_pieces, largest_component, load_graph, random_walk,
                                 save_graph, slerp, strongly_connected_components, synthesize,
