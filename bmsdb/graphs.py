@@ -6,7 +6,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .archive import Archive, load_clip
+from .archive import Archive
+from .resolve import load_clip, names_a_file
 from .clip import Clip, read_clip
 from .errors import BmsdbError, NotFoundError
 from .motion_graph import (ClipRecord, MotionGraph, _asf_beside, build_motion_graph,
@@ -32,7 +33,7 @@ def load_clips(refs, *, store=None, fps: float | None = None) -> tuple[list[Clip
     clips, records = [], []
     for ref in refs:
         clip = load_clip(ref, fps=fps, store=store)
-        from_file = os.path.exists(os.fspath(ref))
+        from_file = names_a_file(ref, store)
         clips.append(clip)
         records.append(record_of(clip, archive=None if from_file else store))
     return clips, records

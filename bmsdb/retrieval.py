@@ -7,7 +7,8 @@ import os
 
 import numpy as np
 
-from .archive import Archive, load_clip
+from .archive import Archive
+from .resolve import load_clip, names_a_file
 from .errors import ParameterError, StoreError
 from .motifs import MOTIFS, analyse_clip
 from .poses import direction_states
@@ -143,8 +144,7 @@ def _like_confidence(distance: float, typical: float) -> float:
 def clip_motif_document(ref, *, asf=None, fps=None, store=None, **options) -> dict:
     """``bmsdb motifs`` as data: the stored result for an archive clip (what
     ingest found), else the analysis of the motion file."""
-    if store is not None and not os.path.exists(os.fspath(ref)) and fps is None \
-            and Archive.exists(store):
+    if not names_a_file(ref, store) and fps is None and Archive.exists(store):
         with Archive.open(store) as archive:
             return clip_motifs(archive, os.fspath(ref))
     return analyse_clip(load_clip(ref, asf=asf, fps=fps, store=store, **options)).to_dict()
