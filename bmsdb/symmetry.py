@@ -34,8 +34,9 @@ part's joints of ``|a·b|`` (the paper's similarity) and θ(·) the equivalent a
   mismatch is as large as the part's whole movement;
 * **symmetry** = strength × max(0, 1 − |phase − ½| / ¼): a band a quarter stride
   off half the stride is no anti-phase at all;
-* **ci**: a 95 % interval of the symmetry by moving-block bootstrap over the
-  frames (blocks of half a stride, :data:`BOOTSTRAP` resamples, fixed seed).
+* **ci**: a 95 % interval of the symmetry by block bootstrap over the
+  frames: consecutive blocks of half a stride drawn with replacement
+  (:data:`BOOTSTRAP` resamples, fixed seed).
 
 **Classic indices** (a gait lab's, from the same clip, joint angles from joint
 centres so every rig reads the same): Robinson et al.'s symmetry index
@@ -163,33 +164,36 @@ def part_figures(z: np.ndarray, m: np.ndarray, stride: float) -> PartFigures:
     return PartFigures(strength, phase, symmetry, band, theta_mir, theta_rep, theta_half)
 
 
-def lag_similarities(q: np.ndarray, qb: np.ndarray, max_lag: int) -> np.ndarray:
-    """Per frame, per lag, per joint ``|q(i)·qb(i+k)|``: q, qb (N, J, 4), lags
-    0..max_lag -> (N − max_lag, max_lag + 1, J)."""
+def block_lag_sums(q: np.ndarray, qb: np.ndarray, max_lag: int, block: int,
+                   groups: list[list[int]]) -> tuple[np.ndarray, np.ndarray]:
+    """Sums over blocks of frames of each group's mean ``|q_j(i)·qb_j(i+k)|``.
+
+    q, qb (N, J, 4); frames i = 0..N−max_lag−1 cut into consecutive blocks of
+    ``block`` frames (the last may be shorter); groups: slot lists. ->
+    (sums (G, B, max_lag + 1), frames per block (B,)). Memory O(G·B·max_lag + N·J),
+    so clips of any length."""
     n = q.shape[0] - max_lag
     if n < 1:
         raise ParameterError(f"{q.shape[0]} frames hold no lag of {max_lag}")
-    out = np.empty((n, max_lag + 1, q.shape[1]))
+    starts = np.arange(0, n, max(1, int(block)))
+    sums = np.empty((len(groups), starts.size, max_lag + 1))
     head = q[:n]
     for k in range(max_lag + 1):
-        out[:, k] = np.abs(np.einsum("nja,nja->nj", head, qb[k:k + n]))
-    return out
+        dots = np.abs(np.einsum("nja,nja->nj", head, qb[k:k + n]))
+        for g, slots in enumerate(groups):
+            sums[g, :, k] = np.add.reduceat(dots[:, slots].mean(axis=1), starts)
+    return sums, np.diff(np.append(starts, n)).astype(float)
 
 
-def block_bootstrap_weights(n: int, block: int, count: int, seed: int = SEED) -> np.ndarray:
-    """Frame weights of moving-block bootstrap resamples: (count + 1, n), row 0
-    all ones (the estimate), each other row how often each frame was drawn in
-    ceil(n / block) blocks of ``block`` consecutive frames."""
-    block = int(min(max(1, block), n))
+def bootstrap_counts(blocks: int, count: int, seed: int = SEED) -> np.ndarray:
+    """How often each block is drawn in ``count`` bootstrap resamples of
+    ``blocks`` blocks with replacement: (count + 1, blocks), row 0 all ones
+    (the estimate itself)."""
     rng = np.random.default_rng(seed)
-    blocks = -(-n // block)
-    starts = rng.integers(0, n - block + 1, size=(count, blocks))
-    diff = np.zeros((count, n + 1))
-    rows = np.repeat(np.arange(count), blocks)
-    np.add.at(diff, (rows, starts.ravel()), 1.0)
-    np.add.at(diff, (rows, starts.ravel() + block), -1.0)
-    weights = np.cumsum(diff, axis=1)[:, :n]
-    return np.vstack([np.ones(n), weights])
+    draws = rng.integers(0, blocks, size=(count, blocks))
+    counts = np.zeros((count, blocks))
+    np.add.at(counts, (np.repeat(np.arange(count), blocks), draws.ravel()), 1.0)
+    return np.vstack([np.ones(blocks), counts])
 
 
 # ---- gait events and joint angles (the classic view) -----------------------------------
@@ -471,36 +475,55 @@ def clip_symmetry(clip, parts=None, *, bootstrap: int = BOOTSTRAP, seed: int = S
         return result
 
     max_lag = int(np.ceil(1.25 * stride)) + 1
-    zs = lag_similarities(q_all, q_all, max_lag)
-    ms = lag_similarities(q_all, qm_all, max_lag)
-    frames = zs.shape[0]
-    weights = block_bootstrap_weights(frames, int(round(stride / 2)), bootstrap, seed)
-    weights /= weights.sum(axis=1, keepdims=True)
+    if n - max_lag < stride / 2:
+        result.reason, result.stride = f"only {n / stride:.1f} cycles", stride
+        return result
+    # each part's joints for Z, its left and central ones for Z*, each side's for ranges
+    names_of = {"z": {}, "m": {}, "left": {}, "right": {}}
+    for part in dict.fromkeys(["legs", "body"] + parts):
+        every, source = _part_slots(slot, PARTS[part])
+        if every and source:
+            names_of["z"][part], names_of["m"][part] = every, source
+            for side in ("left", "right"):
+                if _side_slots(slot, PARTS[part], side):
+                    names_of[side][part] = _side_slots(slot, PARTS[part], side)
+    z_groups = [gait_slots] + list(names_of["z"].values()) + list(names_of["left"].values()) \
+        + list(names_of["right"].values())
+    z_sums, per_block = block_lag_sums(q_all, q_all, max_lag, round(stride / 2), z_groups)
+    m_sums, _ = block_lag_sums(q_all, qm_all, max_lag, round(stride / 2),
+                               list(names_of["m"].values()))
+    counts = bootstrap_counts(per_block.size, bootstrap, seed)
+
+    def profile(sums, rows=counts):
+        return (rows @ sums) / (rows @ per_block)[:, None]
+
+    z_at = {part: z_sums[1 + k] for k, part in enumerate(names_of["z"])}
+    m_at = {part: m_sums[k] for k, part in enumerate(names_of["m"])}
 
     def figures(part: str, resample: bool = True) -> PartFigures | None:
-        every, source = _part_slots(slot, PARTS[part])
-        if not every or not source:
+        if part not in z_at:
             return None
-        w = weights if resample else weights[:1]
-        z = w @ zs[:, :, every].mean(axis=2)
-        m = w @ ms[:, :, source].mean(axis=2)
-        return part_figures(z, m, stride)
+        rows = counts if resample else counts[:1]
+        return part_figures(profile(z_at[part], rows), profile(m_at[part], rows), stride)
 
     legs = figures("legs", False)
     ratio = None if cycle.mirror_lag is None else cycle.mirror_lag / stride
     reason = _gait_reason(legs, ratio, stride, fps, n)
+    result.stride = stride
     if reason:
         result.reason = reason
-        result.stride = stride
         return result
     result.gait = True
-    result.stride = stride
     result.band = float(figures("body", False).band_lag[0])
-    # the Z stripe at the stride, frame by frame: where each pose recurs
-    zb = zs[:, :, gait_slots].mean(axis=2)
-    recur, _ = _peak(zb, 0.75 * stride, 1.25 * stride)
-    result.stride_sd = float(np.std(recur))
+    # the Z stripe at the stride, half a stride at a time: where the poses recur
+    per_block_z = z_sums[0] / per_block[:, None]
+    recur, _ = _peak(per_block_z, 0.75 * stride, 1.25 * stride)
+    result.stride_sd = float(np.std(recur, ddof=1)) if recur.size > 1 else 0.0
     side_ranges = {}
+    offset = 1 + len(names_of["z"])
+    side_rows = {side: {part: z_sums[offset + k + (len(names_of["left"]) if side == "right" else 0)]
+                        for k, part in enumerate(names_of[side])} for side in ("left", "right")}
+    upto = int(round(stride))
     for part in parts:
         f = figures(part)
         if f is None:
@@ -513,11 +536,11 @@ def clip_symmetry(clip, parts=None, *, bootstrap: int = BOOTSTRAP, seed: int = S
                              "theta_mirror_deg": _round(f.theta_mirror[0], 2),
                              "theta_repeat_deg": _round(f.theta_repeat[0], 2),
                              "theta_half_deg": _round(f.theta_half[0], 2)})
-        left, right = (_side_slots(slot, PARTS[part], side) for side in ("left", "right"))
-        if left and right:   # how far each side moves within a stride (°)
+        if part in side_rows["left"] and part in side_rows["right"]:
+            # how far each side moves within a stride (°)
             side_ranges[part] = tuple(
-                float(_angle(zs[:, 1:int(round(stride)) + 1][:, :, s].mean()))
-                for s in (left, right))
+                float(_angle(profile(side_rows[side][part], counts[:1])[0, 1:upto + 1].mean()))
+                for side in ("left", "right"))
     result.affected = _affected(result.parts, side_ranges)
     if classic:
         result.classic, result.curves = _classic(clip, fps, step, stride, result.band)
