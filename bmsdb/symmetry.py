@@ -6,13 +6,15 @@ while Z has its stripes at the stride T (DESIGN.md §4). How that band weakens o
 moves says where and how a walk is asymmetric, per body part, with no markers
 placed for a gait model and no foot-contact events.
 
-**Gait cycle.** The stride T comes from Z's lag profile of the paper's joint set
-(:func:`bmsdb.spectra.gait_cycle`); its spread is that of the lag at which each
-frame's pose recurs (the Z stripe near T, frame by frame). A clip is a gait when
-the stride lies in [``MIN_STRIDE_S``, ``MAX_STRIDE_S``], the clip holds at least
-``MIN_CYCLES`` strides, the legs move and the whole body's Z* band sits near half
-the stride with a clear strength (:data:`GAIT_RULES`). Otherwise the report says
-``gait: false`` and gives no numbers.
+**Gait cycle.** The stride T comes from Z's lag profile of the pelvis and legs
+(:func:`bmsdb.spectra.gait_cycle`; arms and head may do anything meanwhile); its
+spread is the standard deviation over half-stride blocks of the lag where Z
+peaks near T. A clip is a gait when the stride lies in [``MIN_STRIDE_S``,
+``MAX_STRIDE_S``], the clip holds at least ``MIN_CYCLES`` strides, Z*'s band
+sits near an odd multiple of half the stride, and the legs move
+(``GAIT_MIN_LEG_RANGE_DEG``) in anti-phase (band phase ½ ± ``GAIT_PHASE_TOLERANCE``,
+strength ≥ ``GAIT_MIN_STRENGTH``; a limp is still a gait). Otherwise the report
+says ``gait: false`` with the reason, and gives no numbers.
 
 **Per part** (joint sets by role, :data:`PARTS`, so they mean the same on every
 rig), with q the part's states, q* their mirror image, S(a, b) = mean over the
@@ -25,17 +27,16 @@ part's joints of ``|a·b|`` (the paper's similarity) and θ(·) the equivalent a
 * band lag b = argmax of m on [T/4, 3T/4]; the part's repeat lag T' = argmax of
   z on [3T/4, 5T/4] (sub-frame, by the parabola through the neighbours);
 * **phase** = b / T (0.5 for a symmetric gait);
-* **strength** = 1 − √max(0, θ_mir² − θ_rep²) / θ_range, clipped to [0, 1], with
-  θ_mir = θ(1 − m(b)) the mismatch between a pose and the mirrored pose half a
-  stride later, θ_rep = θ(1 − z(T')) that between a pose and itself a stride
-  later (the walk's own cycle-to-cycle variability, taken out in quadrature) and
-  θ_range = θ(1 − mean z over lags 1..T) how far the part moves within a cycle:
-  1 when the mirror matches as well as the repeat does, 0 when the mirrored
-  mismatch is as large as the part's whole movement;
-* **symmetry** = strength × max(0, 1 − |phase − ½| / ¼): a band a quarter stride
-  off half the stride is no anti-phase at all;
-* **ci**: a 95 % interval of the symmetry by block bootstrap over the
-  frames: consecutive blocks of half a stride drawn with replacement
+* **strength** = 1 − θ_mir / θ_half, clipped to [0, 1]: Z* on the band against
+  Z there, with θ_mir = θ(1 − m(b)) the mismatch between a pose and the mirrored
+  pose half a stride later and θ_half = θ(1 − z(b)) that between the pose and the
+  unmirrored pose then: 1 when the mirror matches exactly, 0 when it matches no
+  better than the unmirrored pose (no anti-phase). θ_rep = θ(1 − z(T')), the
+  walk's own cycle-to-cycle mismatch, is reported beside it;
+* **symmetry** = strength × max(0, 1 − |phase − ½| / :data:`PHASE_SPAN`): a band a
+  sixth of a stride off half the stride counts as no anti-phase at all;
+* **ci**: a 95 % interval of the symmetry by block bootstrap: the frames cut
+  into consecutive blocks of half a stride, drawn with replacement
   (:data:`BOOTSTRAP` resamples, fixed seed).
 
 **Classic indices** (a gait lab's, from the same clip, joint angles from joint
