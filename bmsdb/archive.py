@@ -45,6 +45,7 @@ from .store.catalogue import Catalogue, database_error, describe_url, enable_wal
 from .store.folder import ArchiveFolder
 from .store.models import Clip as ClipRow
 from .store.motif_rows import analysed_clip_ids, store_motifs
+from .store.symmetry_rows import store_symmetry
 
 #: progress(done, total, item): called by long operations after each step.
 Progress = Callable[[int, int, str], None]
@@ -476,6 +477,7 @@ class Archive:
                         frames=result["frames"], source=job.source, h5_path=relpath,
                         metadata=job.metadata, skeleton=skeleton, format=result["format"])
                     store_motifs(s, row.id, result["motifs"])  # the same transaction
+                    store_symmetry(s, row.id, result.get("symmetry"))
                     added.append({"clip": job.name, "id": row.id, "file": job.path,
                                   "frames": row.frames, "fps": row.fps,
                                   "motifs": len(result["motifs"].findings)})

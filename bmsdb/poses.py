@@ -163,7 +163,10 @@ def pose_states(clip) -> np.ndarray:
 
 
 def clip_analysis(clip) -> dict:
-    """What ingest computes for each clip, in the worker: its motifs and pose
-    states, as data a worker can send back."""
+    """What ingest computes for each clip, in the worker: its motifs, pose
+    states and, for a gait, its symmetry figures (else None), as data a worker
+    can send back."""
     from .motifs import analyse_clip
-    return {"motifs": analyse_clip(clip), "index_states": pose_states(clip)}
+    from .symmetry import clip_gait_figures
+    return {"motifs": analyse_clip(clip), "index_states": pose_states(clip),
+            "symmetry": clip_gait_figures(clip)}

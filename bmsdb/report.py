@@ -8,6 +8,7 @@ from __future__ import annotations
 import base64
 import html
 import io
+import os
 
 from PIL import ImageDraw
 
@@ -193,3 +194,17 @@ def symmetry_html(clip, result: Symmetry) -> str:
             "on a symmetric gait they coincide. Cycle from the first left heel strike.</p>"
             f"<h2>Classic gait-lab indices</h2>{_classic_html(result.classic)}</section>"
             "</body></html>")
+
+
+def write_report(path, text: str) -> None:
+    """Write a report page (to a temporary name, then renamed into place, so a
+    failed write leaves nothing half-written)."""
+    path = os.fspath(path)
+    tmp = f"{path}.tmp{os.getpid()}"
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)

@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ParameterError
+from .errors import BmsdbError, ParameterError
 from .kinematics import joint_centres, mirror_permutation, mirror_states
 from .rig import JOINT_SETS, ROLE_BY_NAME
 from .spectra import equivalent_angle, gait_cycle
@@ -604,3 +604,13 @@ def _classic(clip, fps: float, step: int, stride: float, band: float):
         if left is not None and right is not None:
             curves[name] = {"left": left, "right_shifted": right}
     return out, curves
+
+
+def clip_gait_figures(clip) -> dict | None:
+    """What the archive stores of a clip on ingest: :meth:`Symmetry.to_dict` for a
+    gait, None otherwise or when the rig lacks the roles (never an error)."""
+    try:
+        result = clip_symmetry(clip)
+    except BmsdbError:
+        return None
+    return result.to_dict() if result.gait else None

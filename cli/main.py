@@ -47,6 +47,7 @@ COMMANDS = {
     "splice": ("splice", "Splice points between two clips."),
     "graph": ("splice", "Motion graphs: build, show, and walk them."),
     "serve": ("serve", "Browse the archive in a web browser."),
+    "symmetry": ("symmetry", "How symmetric a walk is, body part by body part."),
 }
 
 

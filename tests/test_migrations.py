@@ -20,8 +20,8 @@ from conftest import FIXTURES, ROOT
 from test_archive_support import folder_digest, pg_url, same_bits  # noqa: F401
 
 TABLES = {"archive_info", "subjects", "skeletons", "clips", "segments", "motif_labels",
-          "descriptors"}
-HEAD = "0002"
+          "descriptors", "symmetry"}
+HEAD = "0003"
 
 
 def tables(engine) -> set[str]:

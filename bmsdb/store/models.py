@@ -149,3 +149,16 @@ class Descriptor(Base):
         ForeignKey("segments.id", ondelete="CASCADE"), index=True)
     kind: Mapped[str] = mapped_column(String(64), index=True)
     vector: Mapped[bytes] = mapped_column(LargeBinary)
+
+
+class SymmetryFigures(Base):
+    """A gait clip's symmetry figures (:mod:`bmsdb.symmetry`), stored on ingest:
+    ``symmetry`` the legs' index (what ``ls --sort symmetry`` orders by),
+    ``document`` the whole report JSON."""
+
+    __tablename__ = "symmetry"
+
+    clip_id: Mapped[int] = mapped_column(ForeignKey("clips.id", ondelete="CASCADE"),
+                                         primary_key=True)
+    symmetry: Mapped[Optional[float]] = mapped_column(Float)
+    document: Mapped[dict[str, Any]] = mapped_column(JSONDocument)

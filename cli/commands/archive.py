@@ -78,10 +78,15 @@ def ls(ctx: typer.Context,
        motif: Optional[str] = typer.Option(None, "--motif", metavar="NAME",
                                            help="Only clips with this motif (e.g. anti_phase), "
                                                 "with the segments that have it."),
+       sort: Optional[str] = typer.Option(None, "--sort", metavar="symmetry",
+                                          help="symmetry: only the walks, least symmetric "
+                                               "legs first (bmsdb symmetry)."),
        json: bool = JSON_OPTION):
     """List the clips in the archive."""
     with _open(ctx) as archive:
         rows = archive.list_clips(_parse_where(where))
+        if sort is not None:
+            rows = _by_symmetry(archive, rows, sort)
         if motif is not None:
             from bmsdb.retrieval import clips_with_motif
             having = {r["clip"]: r for r in clips_with_motif(archive, motif)}
@@ -99,7 +104,21 @@ def ls(ctx: typer.Context,
         return
     print_table([{"id": r["id"], "name": r["name"], "subject": r["subject"],
                   "frames": r["frames"], "fps": r["fps"], "duration_s": r["duration_s"],
+                  **({"symmetry": r["symmetry"]} if sort else {}),
                   "description": r["metadata"].get("description")} for r in rows])
+
+
+def _by_symmetry(archive, rows: list[dict], sort: str) -> list[dict]:
+    """The gait clips of ``rows`` with their legs' symmetry, least symmetric first."""
+    if sort != "symmetry":
+        raise typer.BadParameter(f"--sort takes symmetry, not {sort!r}")
+    from bmsdb.store.symmetry_rows import stored_symmetry
+    with archive.catalogue.session() as s:
+        figures = stored_symmetry(s)   # every gait clip: rows may be the whole archive
+    legs = {n: next((p["symmetry"] for p in d["parts"] if p["part"] == "legs"), None)
+            for n, d in figures.items()}
+    kept = [dict(r, symmetry=legs[r["name"]]) for r in rows if r["name"] in figures]
+    return sorted(kept, key=lambda r: (r["symmetry"] is None, r["symmetry"] or 0.0))
 
 
 def show(ctx: typer.Context, clip: str = typer.Argument(..., help="Clip name."),

@@ -1,0 +1,29 @@
+"""The catalogue's symmetry rows: one per gait clip, written by ingest and read by
+``ls --sort symmetry``, ``bmsdb symmetry --archive`` and the clip page (all their SQL)."""
+from __future__ import annotations
+
+from sqlalchemy import delete, select
+from sqlalchemy.orm import Session
+
+from .models import Clip, SymmetryFigures
+
+
+def _legs(document: dict) -> float | None:
+    return next((p["symmetry"] for p in document.get("parts", []) if p["part"] == "legs"), None)
+
+
+def store_symmetry(session: Session, clip_id: int, document: dict | None) -> None:
+    """Replace a clip's symmetry row (the caller commits); None (no gait) removes it."""
+    session.execute(delete(SymmetryFigures).where(SymmetryFigures.clip_id == clip_id))
+    if document is not None:
+        session.add(SymmetryFigures(clip_id=clip_id, symmetry=_legs(document),
+                                    document=document))
+
+
+def stored_symmetry(session: Session, names=None) -> dict[str, dict]:
+    """{clip name: symmetry document} of the gait clips (of ``names``, or all)."""
+    query = select(Clip.name, SymmetryFigures.document).join(
+        SymmetryFigures, SymmetryFigures.clip_id == Clip.id)
+    if names is not None:
+        query = query.where(Clip.name.in_(list(names)))
+    return {name: doc for name, doc in session.execute(query)}
