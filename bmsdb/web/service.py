@@ -37,6 +37,7 @@ from ..motifs import MOTIFS, analyse_clip
 from ..picture import MAX_SIDE, ContrastMap, block_for, render_spectra, states_picture
 from ..retrieval import clip_motifs, motif_query, phrase_query
 from ..spectra import block_mean_spectra, clip_states, equivalent_angle, frame_distances
+from ..store.symmetry_rows import stored_symmetry
 from .cache import ByteBudgetLRU
 
 log = logging.getLogger("bmsdb.web")
@@ -328,6 +329,8 @@ class BrowserService:
         view = self.view(name)
         with self._archive_lock:
             info = _public(self.archive.describe(name))
+            with self.archive.catalogue.session() as s:  # a gait's symmetry figures, or None
+                info["symmetry"] = stored_symmetry(s, [name]).get(name)
         info.update({
             "skeleton_bones": list(view.bones), "parents": view.parents.tolist(),
             "bone_twins": view.bone_twins.tolist(), "joints": list(view.joints),

@@ -66,6 +66,7 @@ async function load() {
   try {
     page.info = await info;
     showHeader(page.info);
+    showSymmetry(page.info);
     page.poses = makePoses(...(await poses));
     initPlayer();
     window.bmsdbTimings.player = performance.now();
@@ -113,6 +114,28 @@ function showHeader(info) {
   $("clip-meta").textContent = [meta.description, meta.subject_description && `subject ${info.subject}: ${meta.subject_description}`,
     `${info.frames.toLocaleString("en")} frames at ${info.fps} fps`, bmsdb.seconds(info.duration_s)]
     .filter(Boolean).join(" · ");
+}
+
+// the symmetry figures stored on ingest for a gait (bmsdb.symmetry), if any
+function showSymmetry(info) {
+  const doc = info.symmetry;
+  if (!doc) return;
+  $("symmetry-box").hidden = false;
+  const a = doc.affected;
+  $("symmetry-summary").textContent = `${doc.cycles} strides of ${doc.stride_s.toFixed(2)} s · ` +
+    (a ? `affected: ${a.side} ${a.part}` : "no part below its healthy range");
+  const table = $("symmetry-parts");
+  table.replaceChildren();
+  for (const p of doc.parts) {
+    const row = table.insertRow();
+    row.insertCell().textContent = p.part;
+    const bar = row.insertCell();
+    const fill = document.createElement("span");
+    fill.className = "symmetry-bar";
+    fill.style.width = `${Math.round(100 * p.symmetry)}px`;
+    bar.append(fill);
+    row.insertCell().textContent = `${p.symmetry.toFixed(2)} (${p.ci[0].toFixed(2)}–${p.ci[1].toFixed(2)})`;
+  }
 }
 
 async function otherPoses(name) {
