@@ -21,6 +21,9 @@ REPORT_PAGES = 3
 #: The bars' colour (a test looks for its pixels in a screenshot).
 BAR_COLOUR = "#1f6fb4"
 LEFT_COLOUR, RIGHT_COLOUR = "#1f6fb4", "#e0731b"
+#: Frames per side of the spectrum picture at most (block means beyond): a
+#: stride is still 30 pixels or more on a 10 s walk, and the page stays under a second.
+SPECTRUM_SIDE = 300
 _BAND_COLOUR = (255, 220, 0)
 _STRIDE_COLOUR = (255, 255, 255)
 
@@ -54,7 +57,7 @@ def _fmt(x, digits: int = 2) -> str:
 def spectrum_png(clip, result: Symmetry) -> bytes:
     """The triangle spectrum of the paper's joints with Z*'s band (yellow) and
     the stride (white) marked as lines of constant lag."""
-    picture = clip_picture(clip, view="triangle", max_side=600)
+    picture = clip_picture(clip, view="triangle", max_side=SPECTRUM_SIDE)
     meta = picture.metadata
     x0, _, x1, y1 = picture.box
     per_pixel = meta["scale"] / meta["block"]
@@ -70,7 +73,7 @@ def spectrum_png(clip, result: Symmetry) -> bytes:
         draw.line([(x0 + half, y1 - half), (x1 - half, y1 - half)], fill=colour, width=2)
         draw.text((x1 - half + 4, y1 - half - 7), label, fill=(40, 40, 40))
     buf = io.BytesIO()
-    image.save(buf, format="PNG")
+    image.save(buf, format="PNG", compress_level=1)   # 4× faster than the default
     return buf.getvalue()
 
 

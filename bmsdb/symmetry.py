@@ -177,12 +177,14 @@ def block_lag_sums(q: np.ndarray, qb: np.ndarray, max_lag: int, block: int,
     if n < 1:
         raise ParameterError(f"{q.shape[0]} frames hold no lag of {max_lag}")
     starts = np.arange(0, n, max(1, int(block)))
+    means = np.zeros((q.shape[1], len(groups)))   # each group's mean as one product
+    for g, slots in enumerate(groups):
+        np.add.at(means[:, g], slots, 1.0 / len(slots))
     sums = np.empty((len(groups), starts.size, max_lag + 1))
     head = q[:n]
     for k in range(max_lag + 1):
         dots = np.abs(np.einsum("nja,nja->nj", head, qb[k:k + n]))
-        for g, slots in enumerate(groups):
-            sums[g, :, k] = np.add.reduceat(dots[:, slots].mean(axis=1), starts)
+        sums[:, :, k] = np.add.reduceat(dots @ means, starts, axis=0).T
     return sums, np.diff(np.append(starts, n)).astype(float)
 
 
