@@ -82,3 +82,32 @@ def test_report_renders_offline_and_shows_the_bars(report):
     colour = np.array([int(BAR_COLOUR[k:k + 2], 16) for k in (1, 3, 5)])
     # the bars' colour covers at least the longest bar's area, 18 px high
     assert np.sum(np.all(np.abs(pixels - colour) <= 2, axis=1)) > 18 * 200
+
+
+def test_clip_page_shows_the_stored_figures_of_a_walk_only(tmp_path):
+    import time
+
+    from selenium.webdriver.common.by import By
+
+    from bmsdb.archive import Archive
+    from bmsdb.web import open_app
+    from bmsdb.web.testing import background_server
+    store = tmp_path / "archive"
+    with Archive.init(store) as archive:
+        assert archive.ingest([FIXTURES / "07_01.amc", FIXTURES / "05_11.amc"]).ok
+    with background_server(open_app(store)) as url, headless_chromium(1400, 1500) as driver:
+        driver.get(url + "/clip/07_01")
+        deadline = time.monotonic() + 30
+        while driver.execute_script("return document.getElementById('symmetry-box').hidden"):
+            assert time.monotonic() < deadline, "the symmetry panel never showed"
+            time.sleep(0.05)
+        rows = driver.find_elements(By.CSS_SELECTOR, "#symmetry-parts tr")
+        assert [r.text.split()[0] for r in rows] == ["body", "legs", "hips", "knees", "arms",
+                                                     "spine"]
+        assert "strides of 1.08 s" in driver.find_element(By.ID, "symmetry-summary").text
+        driver.get(url + "/clip/05_11")
+        deadline = time.monotonic() + 30
+        while not driver.execute_script("return !!page.info"):
+            assert time.monotonic() < deadline, "the dance's page never loaded"
+            time.sleep(0.05)
+        assert driver.execute_script("return document.getElementById('symmetry-box').hidden")
