@@ -168,8 +168,9 @@ class Skeleton:
     def height(self) -> float:
         """Stature in metres: the rest pose's extent along Y when it stands upright
         (Acclaim, most BVH rigs), else the length along the bones from the head's
-        tip through the root to the lowest foot tip (a rig whose zero pose lies
-        down or bends, as Bandai-Namco's does)."""
+        tip through the root to the farthest foot joint (a rig whose zero pose lies
+        down or bends, as Bandai-Namco's does). A foot's End Site runs forward
+        along the toes, not down, so it adds length but no height."""
         rest = self.rest_positions
         tips = rest + np.where(np.any(self.end_sites != 0, axis=1)[:, None], self.end_sites, 0)
         ys = np.concatenate([rest[:, 1], tips[:, 1]])
@@ -194,7 +195,7 @@ class Skeleton:
         root = self.index.get(self.roles.get("root", self.names[0]), 0)
         base = to_root(root)
         h = self.index[head]
-        foot = max(to_root(self.index[f]) + tip(self.index[f]) for f in feet)
+        foot = max(to_root(self.index[f]) for f in feet)
         return (to_root(h) - base + tip(h)) + (foot - base)
 
     # ---- left / right ----------------------------------------------------
