@@ -962,8 +962,9 @@ def resolve_rig(names, parents, offsets, end_sites, spec: RigSpec | None = None,
             headings = _headings(global_rotations, r, frame)
             world = np.array([k in _ancestors(parents, r)[1:] for k in range(n)])
         means = motion_reflection_means(global_rotations, twins, headings, world_joints=world)
+        mirrored_as_world = _mirrored_as_world(parents, reflections)
         for k in range(n):
-            if mirror_source[k] == "default" and twins[k] >= k:
+            if mirror_source[k] == "default" and twins[k] >= k and not mirrored_as_world[k]:
                 reflections[k] = _closest(candidates[k], means[k])
                 reflections[twins[k]] = reflections[k].T
                 mirror_source[k] = mirror_source[twins[k]] = "motion"
@@ -974,6 +975,17 @@ def resolve_rig(names, parents, offsets, end_sites, spec: RigSpec | None = None,
                asymmetry=offset_asymmetry(parents, offsets, twins, reflections),
                twin_source=tuple(twin_source), role_source=role_source,
                mirror_source=tuple(mirror_source), spec=spec)
+
+
+def _mirrored_as_world(parents, reflections) -> np.ndarray:
+    """(J,) bool: joints that, with every ancestor, mirror by S_w. A BVH joint's
+    frame is parallel to the world's in the zero pose, so where the zero pose fits
+    S_w down the chain, S_w is the mirror image itself (it maps the zero pose to
+    itself); a tie among its candidates is then only a twist about a bone that
+    lies along one axis, and the motion, which may not be symmetric (a dance), is
+    not asked (it twisted CMU's arms by 90° on 05_11 written as BVH)."""
+    world = [np.array_equal(m, SAGITTAL) for m in reflections]
+    return np.array([all(world[a] for a in _ancestors(parents, k)) for k in range(len(parents))])
 
 
 def _root_frame_of(roles_idx, names, parents, offsets, twins, reflections) -> np.ndarray:
