@@ -126,7 +126,9 @@ def skeleton_of_document(doc: BvhDocument, name: str, *, unit: str | None = None
     skeleton = plain.replace(world=world, twins=resolved.twins, roles=resolved.roles,
                              reflections=resolved.reflections, root_frame=resolved.root_frame,
                              rig=resolved.name, up=up, source=doc)
-    return skeleton, {"unit": unit, "up": up, "rig": rig_text(_settled(resolved, spec)),
+    # resolved.spec: the caller's rig file, else the built-in rig the names matched,
+    # whose tables the stored skeleton needs too (its rig file names that rig)
+    return skeleton, {"unit": unit, "up": up, "rig": rig_text(_settled(resolved, resolved.spec)),
                       "rig_name": resolved.name}
 
 
