@@ -1,4 +1,5 @@
-"""Blender's own BVH importer agrees with the slow forward kinematics of the document.
+"""Blender's own BVH importer agrees with the slow forward kinematics of the document,
+and with the joint positions bmsdb computes for the BVH files it writes.
 
 Needs Blender as a Python module (bpy, ~370 MB, in no extra of pyproject.toml);
 skips, saying so, without it. To run it:
@@ -57,3 +58,40 @@ def test_blender_importer_agrees_with_the_document_kinematics(path):
     assert np.abs(ours - theirs).max() <= 1e-3
     # the check can fail: one frame off is centimetres off
     assert np.abs(_plain_positions(doc, [f + 1 for f in frames[:-1]]) - theirs[:-1]).max() > 0.1
+
+
+# ---- the files bmsdb writes --------------------------------------------------------------
+def exported_files(tmp_path) -> list:
+    """(name, written BVH path): an AMC clip exported as BVH, a mirrored Bandai walk
+    (written as BVH from its own hierarchy) and a mirrored iClone walk."""
+    import bmsdb
+    from conftest import FIXTURES
+    out = []
+    amc = bmsdb.read_clip(FIXTURES / "07_01.amc")[:120]
+    amc.write(tmp_path / "07_01.bvh", "bvh")
+    out.append(tmp_path / "07_01.bvh")
+    for source in (SHARED_BVH / "bandai" / "dataset-1_walk_normal_001.bvh", FIXTURE):
+        if source.is_file():
+            target = tmp_path / f"{source.stem}-mirror.bvh"
+            bmsdb.read_clip(source).mirrored().write(target, "bvh")
+            out.append(target)
+    return out
+
+
+def test_blender_imports_what_bmsdb_writes_with_bmsdb_s_joint_positions(tmp_path):
+    """Blender's joint heads (cm, no axis conversion) equal ``clip.positions`` of the
+    clip read back, to 1e-5 m (Blender keeps float32). Measured at most 2.6e-7 m
+    (07_01 as BVH), 5.8e-7 m (Bandai walk mirrored), 3.8e-6 m (iClone 002_01
+    mirrored, on its fingers)."""
+    import bmsdb
+    for path in exported_files(tmp_path):
+        clip = bmsdb.read_clip(path)
+        frames = sorted({0, 1, clip.frames // 2, clip.frames - 1})
+        names, theirs = blender_heads(path, frames)
+        theirs = theirs[:, [names.index(n) for n in clip.joint_names]] / 100.0
+        ours = clip.positions[frames]
+        error = np.abs(ours - theirs).max()
+        assert error <= 1e-5, (path.name, error)
+        # the check can fail: the clip before mirroring is elsewhere
+        if "mirror" in path.name:
+            assert np.abs(clip.mirrored().positions[frames] - theirs).max() > 0.05
