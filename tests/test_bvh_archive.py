@@ -123,7 +123,8 @@ def test_a_bvh_phrase_finds_its_place_in_the_amc_version(mixed, start):
 @pytest.mark.parametrize("start", PHRASE_STARTS)
 def test_a_mirrored_bvh_phrase_finds_the_other_foots_step(mixed, start):
     """Reflected, the place is half a stride away (either way) in the AMC version:
-    the same movement on the other foot (measured: rank 1–2, to the frame)."""
+    the same movement on the other foot (measured: rank 1–3, to the frame; at start 50
+    another walker, 07_01, scores 0.0001 above it)."""
     archive, _ = mixed
     half = clip_gait(archive.load_clip("02_01")).stride / 2          # AMC frames
     hits = phrase_query(archive, "002_01", start, start + PHRASE_FRAMES, reflected=True, top=5)
