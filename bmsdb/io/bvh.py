@@ -35,8 +35,10 @@ KNOWN_FRAME_RATES = (12.0, 15.0, 24000 / 1001, 24.0, 25.0, 30000 / 1001, 30.0, 4
 _NUMBER = re.compile(rb"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
 _FRAME_TIME = re.compile(r"Frame\s+Time:")
 #: Tokens off the compiled scanner's exact fast path (over 15 significant
-#: digits, huge exponents, junk) that Python converts before the plain path takes over.
-_MAX_SLOW_TOKENS = 10_000
+#: digits, huge exponents, junk) that Python converts before the plain path takes
+#: over: enough for a whole file of 17-digit values (what bmsdb writes when it
+#: mirrors a clip) up to about 8 MB of them, a bounded 8 MB of offsets to remember.
+_MAX_SLOW_TOKENS = 1_000_000
 
 
 @dataclass(frozen=True)

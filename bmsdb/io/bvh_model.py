@@ -125,11 +125,17 @@ def skeleton_of_document(doc: BvhDocument, name: str, *, unit: str | None = None
     resolved = resolve_rig(names, parents, offsets, ends, spec, global_rotations=ties)
     skeleton = plain.replace(world=world, twins=resolved.twins, roles=resolved.roles,
                              reflections=resolved.reflections, root_frame=resolved.root_frame,
-                             rig=resolved.name, up=up, source=doc)
+                             rig=resolved.name, up=up, source=_hierarchy_only(doc))
     # resolved.spec: the caller's rig file, else the built-in rig the names matched,
     # whose tables the stored skeleton needs too (its rig file names that rig)
     return skeleton, {"unit": unit, "up": up, "rig": rig_text(_settled(resolved, resolved.spec)),
                       "rig_name": resolved.name}
+
+
+def _hierarchy_only(doc: BvhDocument) -> BvhDocument:
+    """The document without its frames: what a skeleton keeps of its source."""
+    return BvhDocument(doc.joints, doc.frame_time, np.zeros((0, doc.channel_count)),
+                       doc.hierarchy_text)
 
 
 def _settled(resolved, spec: RigSpec | None) -> RigSpec:
@@ -245,6 +251,14 @@ def _converted(clip, frame_time: float, heads: np.ndarray, ends: np.ndarray) -> 
     return BvhDocument(tuple(joints), frame_time, values, "")
 
 
+#: Digits after the point for values bmsdb computed (a clip of another format
+#: converted): 1e-9 degrees or units, where repr would write 17 digits.
+CONVERTED_PRECISION = 9
+
+
 def write_bvh_clip(path, clip, **ignored) -> None:
+    """Write a clip as BVH: a BVH clip's values exactly (repr), a converted one
+    to :data:`CONVERTED_PRECISION` digits."""
     from .bvh import write_bvh
-    write_bvh(path, document_of_clip(clip))
+    exact = clip.skeleton.source_format == "bvh"
+    write_bvh(path, document_of_clip(clip), None if exact else CONVERTED_PRECISION)
