@@ -1,0 +1,568 @@
+"""The bilateral spectrum of a stream, one frame at a time, and motif detectors
+that run on it as it grows (the paper's §5.2; pure array code, nothing printed).
+
+:class:`RollingSpectrum` keeps the last ``window`` states (J joints, unit
+quaternions) in a ring. Each :meth:`~RollingSpectrum.push` adds one row of Z
+and of Z* — the new frame against every frame in the window and against its
+mirror image — with one matrix product of the window's states (W, 4·J) by the
+new frame and its mirror laid out block-diagonally (4·J, 2·J): O(W·J) per
+frame, the past never recomputed. Z* is symmetric when twins weigh the same
+(D(a, b*) = D(a*, b)), so that one product gives the row and the column. The
+rows equal :func:`bmsdb.spectra.bilateral_spectra` of the same window.
+
+:class:`LiveMotifs` takes each row (as equivalent angles, degrees) and keeps
+just enough running state per lag and per frame to report motifs as soon as
+the offline detectors of :mod:`bmsdb.motifs` would find them in the prefix
+seen so far, with the same thresholds (:class:`~bmsdb.motifs.MotifParams`):
+
+``stillness``
+    the radius of each frame's neighbourhood in Z (every pose within
+    ``still_deg`` of every other over ``min_still_s``), known ``min_still_s/2``
+    after the frame; begins at once, ends when no later still frame can join.
+``anti_phase``
+    the newest window of ``anti_phase_window_s`` (shorter at the start of a
+    take, as the offline detector does for a short clip) is judged every frame
+    from running sums along the diagonals of Z and Z* (its lag profiles in
+    O(lags)): a Z cycle T and a Z* band at 0.4–0.6 T.
+``path_repetition`` / ``reflected_path_repetition``
+    per lag, the running stretch of the diagonal of Z / Z* (smoothed as
+    offline) under its limit; a repetition begins when the second occurrence
+    has lasted ``min_path_s``. Neighbouring lags of one stripe are one event.
+    A reflected path that anti-phase or symmetric motion explains (as offline)
+    is not reported, or is withdrawn (``end`` with ``explained_by``).
+``symmetric``
+    the smoothed diagonal of Z* under ``symmetric_deg`` for
+    ``min_symmetric_s`` while the body moves.
+
+Events are :class:`LiveEvent` in analysis frames of the take (0-based, end
+exclusive); the session turns them into seconds. State repetitions (isolated
+spots) and palindromes are not detected live.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ParameterError
+from .motifs import MotifParams, _first_cycle, _frames, _iou, _overlap, _score
+from .spectra.metrics import check_twins, equivalent_angle, normalized_weights
+
+#: (w, x, y, z) -> (w, x, −y, −z): the mirror of one rotation
+_MIRROR_SIGNS = np.array([1.0, 1.0, -1.0, -1.0])
+
+
+class RollingSpectrum:
+    """Z and Z* of the last ``window`` frames of a stream (paper metric).
+
+    ``twins`` (J,): the mirror permutation of the joints; ``weights`` (J,) or
+    None, equal for twins. Memory: the states (W, J, 4) and, with
+    ``keep_matrix``, the two W×W spectra in ring order (for :meth:`matrices`).
+    """
+
+    def __init__(self, twins, window: int, *, weights=None, keep_matrix: bool = True):
+        self.twins = check_twins(twins)
+        n_joints = self.twins.shape[0]
+        if not (isinstance(window, (int, np.integer)) and window >= 2):
+            raise ParameterError(f"the window must be at least 2 frames, got {window!r}")
+        self.w = normalized_weights(weights, n_joints)
+        if not np.allclose(self.w, self.w[self.twins], rtol=1e-12, atol=0.0):
+            raise ParameterError("a rolling Z* needs each joint and its twin to weigh the same")
+        self.window = int(window)
+        self.joints = n_joints
+        self._ring = np.zeros((self.window, n_joints * 4))
+        self._count = 0                        # frames pushed so far
+        self._probe = np.zeros((n_joints * 4, 2 * n_joints))
+        self._rows = np.arange(n_joints * 4)
+        self._cols = np.repeat(np.arange(n_joints), 4)
+        self.keep_matrix = keep_matrix
+        if keep_matrix:
+            self._z = np.zeros((self.window, self.window))
+            self._zs = np.zeros((self.window, self.window))
+
+    @property
+    def count(self) -> int:
+        """Frames pushed since the start."""
+        return self._count
+
+    @property
+    def size(self) -> int:
+        """Frames in the window now: min(count, window)."""
+        return min(self._count, self.window)
+
+    def _order(self) -> np.ndarray:
+        """Ring slots of the window's frames, oldest first."""
+        n = self.size
+        head = self._count % self.window if self._count > self.window else 0
+        return (np.arange(n) + head) % self.window if self._count > self.window else np.arange(n)
+
+    def push(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Add one frame's states (J, 4). -> (z, zs), each (size,), oldest frame
+        first and the new frame last: Z and Z* of the new frame against the window
+        (itself included)."""
+        q = np.asarray(q, dtype=np.float64)
+        if q.shape != (self.joints, 4):
+            raise ParameterError(f"a frame's states must have shape ({self.joints}, 4), "
+                                 f"got {q.shape}")
+        slot = self._count % self.window
+        self._ring[slot] = q.ravel()
+        self._count += 1
+        mirrored = q[self.twins] * _MIRROR_SIGNS
+        # block-diagonal probe: column j holds joint j of q, column J + j of q*
+        self._probe[self._rows, self._cols] = q.ravel()
+        self._probe[self._rows, self._cols + self.joints] = mirrored.ravel()
+        order = self._order()
+        dots = np.abs(self._ring[order] @ self._probe)           # (size, 2J)
+        z = dots[:, :self.joints] @ self.w
+        zs = dots[:, self.joints:] @ self.w
+        if self.keep_matrix:
+            slots = order
+            self._z[slot, slots] = z
+            self._z[slots, slot] = z
+            self._zs[slot, slots] = zs
+            self._zs[slots, slot] = zs
+        return z, zs
+
+    def matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """(Z, Z*) of the window now, oldest frame first: two (size, size) copies."""
+        if not self.keep_matrix:
+            raise ParameterError("this rolling spectrum keeps no matrix (keep_matrix=False)")
+        order = self._order()
+        return self._z[np.ix_(order, order)], self._zs[np.ix_(order, order)]
+
+
+# ---- events -----------------------------------------------------------------------
+@dataclass
+class LiveEvent:
+    """``kind`` begin | update | end; frames of the take at the analysis rate
+    (0-based, end exclusive); ``at`` the frame whose row made the event."""
+
+    kind: str
+    motif: str
+    at: int
+    start: int
+    end: int
+    score: float
+    partner_start: int | None = None
+    partner_end: int | None = None
+    period: float | None = None
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass
+class _Open:
+    """A motif occurrence being followed: its interval so far and bookkeeping."""
+
+    motif: str
+    start: int
+    end: int
+    score: float
+    lag: int | None = None
+    mean: float = 0.0
+    period: float | None = None
+    reported: int = 0                 # end at the last begin/update event
+    marks: list = field(default_factory=list)
+    lags: set = field(default_factory=set)
+    live: bool = True                 # reported (False: held back, explained)
+
+
+class _DiagonalRuns:
+    """Per lag, the running stretch of one spectrum's diagonal under a limit,
+    smoothed as :func:`bmsdb.motifs.diagonal_runs` smooths (centred, width 3,
+    so a value is judged one frame after it arrives)."""
+
+    def __init__(self, lags: int, limit: float, smooth: int):
+        if smooth != 3:
+            raise ParameterError("the live detector smooths diagonals over 3 frames "
+                                 f"(smooth_s·analysis_fps = 3), got {smooth}")
+        self.limit = limit
+        self.prev1 = np.zeros(lags)
+        self.prev2 = np.zeros(lags)
+        self.start = np.full(lags, -1, np.int64)   # run start (row index) or −1
+        self.total = np.zeros(lags)                # sum of raw values in the run
+        self.lags = lags
+
+    def step(self, g: int, diag_new: np.ndarray):
+        """Frame g's row as diagonal values: diag_new[k] = angle[g − k, g] for
+        k < len(diag_new). Judges position g − 1 − k of each lag k. Returns the
+        lags whose run is open after this step."""
+        m = min(diag_new.size, self.lags)
+        new = np.zeros(self.lags)
+        new[:m] = diag_new[:m]
+        k = np.arange(self.lags)
+        count = g - k + 1                  # elements of diagonal k so far
+        judged = count >= 2                # position g − 1 − k exists
+        three = count >= 3
+        smooth = (self.prev1 + new + np.where(three, self.prev2, 0.0)) / np.where(three, 3.0, 2.0)
+        low = judged & (smooth < self.limit)
+        pos = g - 1 - k
+        in_run = self.start >= 0
+        closing = in_run & ~low & judged
+        self.start[closing] = -1
+        self.total[closing] = 0.0
+        opening = low & ~in_run
+        self.start[opening] = pos[opening]
+        self.total[low] += self.prev1[low]
+        self.prev2, self.prev1 = self.prev1, new
+        return np.flatnonzero(self.start >= 0)
+
+    def run_of(self, lag: int, g: int) -> tuple[int, int, float]:
+        """(start, end, mean) of lag's open run after step g."""
+        a = int(self.start[lag])
+        b = g - lag       # positions up to g − 1 − lag are judged
+        return a, b, float(self.total[lag] / max(1, b - a))
+
+
+class LiveMotifs:
+    """Incremental motif detection over the rows of a rolling spectrum.
+
+    ``fps``: the analysis rate; ``window``: the rolling window (frames), the
+    longest lag followed. :meth:`step` takes frame g's rows in degrees (oldest
+    first, frame g last) and returns the events they complete."""
+
+    def __init__(self, fps: float, window: int, params: MotifParams | None = None,
+                 update_s: float = 1.0):
+        p = self.p = params or MotifParams()
+        self.fps = float(fps)
+        self.window = int(window)
+        self.half = max(1, _frames(p.min_still_s, fps) // 2)
+        self.min_still = _frames(p.min_still_s, fps)
+        self.min_len = _frames(p.min_path_s, fps)
+        self.min_lag = _frames(p.min_lag_s, fps)
+        self.sym_smooth = _frames(p.smooth_s * 2, fps)
+        self.min_sym = _frames(p.min_symmetric_s, fps)
+        self.ap_window = _frames(p.anti_phase_window_s, fps)
+        self.ap_hop = max(1, _frames(0.5, fps))
+        self.ap_lags = int(self.ap_window / 1.5)
+        self.update_every = max(1, _frames(update_s, fps))
+        smooth = _frames(p.smooth_s, fps)
+        self.z_runs = _DiagonalRuns(self.window, p.path_deg, smooth)
+        self.zs_runs = _DiagonalRuns(self.window, p.reflected_path_deg, smooth)
+        # per-frame history, by frame index modulo the ring
+        self.ring = self.window + 4 * self.ap_window
+        self.radius = np.full(self.ring, np.inf)
+        self.still = np.zeros(self.ring, bool)
+        self.zs_diag = np.zeros(self.ring)
+        self.symmetric_mask = np.zeros(self.ring, bool)
+        band = 2 * self.half + 1
+        self.band = np.zeros((band, band))       # band[j % band, m] = z[j, j − m]
+        lag_ring = self.ap_window + self.ap_lags + 2
+        self.cum_z = np.zeros((lag_ring, self.ap_lags + 1))   # cumulative diagonal sums
+        self.cum_zs = np.zeros((lag_ring, self.ap_lags + 1))
+        self.g = -1
+        self.open: dict[str, list[_Open]] = {m: [] for m in (
+            "stillness", "anti_phase", "path_repetition", "reflected_path_repetition",
+            "symmetric")}
+        self.ended: list[_Open] = []             # recent, for explanations
+        self._still_run: list[int] | None = None  # [first still radius frame, last]
+        self._sym_run: int | None = None
+
+    # ---- history helpers ---------------------------------------------------------
+    def _mask(self, mask: np.ndarray, a: int, b: int) -> np.ndarray:
+        lo = max(a, self.g - self.ring + 1, 0)
+        hi = min(b, self.g + 1)
+        if hi <= lo:
+            return np.zeros(0, bool)
+        return mask[np.arange(lo, hi) % self.ring]
+
+    def _mostly(self, mask, f: _Open) -> bool:
+        parts = [(f.start, f.end)]
+        if f.lag is not None:
+            parts.append((f.start + f.lag, f.end + f.lag))
+        return any((m := self._mask(mask, a, b)).size and m.mean() > 0.5 for a, b in parts)
+
+    # ---- one frame --------------------------------------------------------------
+    def step(self, z_deg: np.ndarray, zs_deg: np.ndarray) -> list[LiveEvent]:
+        """Frame g's rows (degrees, (size,) each, frame g last) -> events."""
+        self.g += 1
+        g = self.g
+        diag_z = z_deg[::-1]
+        diag_zs = zs_deg[::-1]
+        events: list[LiveEvent] = []
+        self._band_row(g, diag_z)
+        self.zs_diag[g % self.ring] = diag_zs[0]
+        self._cumulate(g, diag_z, diag_zs)
+        events += self._stillness(g)
+        events += self._symmetric(g)
+        events += self._anti_phase(g)
+        events += self._paths(g, diag_z, diag_zs)
+        return events
+
+    def finish(self) -> list[LiveEvent]:
+        """The take is over: end every open occurrence at what was seen."""
+        out = []
+        for motif, items in self.open.items():
+            for f in items:
+                if f.live:
+                    out.append(self._event("end", f))
+            items.clear()
+        return out
+
+    def _event(self, kind: str, f: _Open, **extra) -> LiveEvent:
+        f.reported = f.end
+        partner = (None, None) if f.lag is None else (f.start + f.lag,
+                                                      min(self.g + 1, f.end + f.lag))
+        period = f.period if f.period is not None else (None if f.lag is None else float(f.lag))
+        return LiveEvent(kind, f.motif, self.g, f.start, f.end, round(float(f.score), 4),
+                         partner[0], partner[1], period, extra)
+
+    def _growth(self, f: _Open) -> list[LiveEvent]:
+        return [self._event("update", f)] if f.live and f.end - f.reported >= self.update_every else []
+
+    # ---- stillness ---------------------------------------------------------------
+    def _band_row(self, g: int, diag_z: np.ndarray) -> None:
+        size = self.band.shape[0]
+        row = np.full(size, np.inf)
+        m = min(size, diag_z.size)
+        row[:m] = diag_z[:m]
+        self.band[g % size] = row
+
+    def _stillness(self, g: int) -> list[LiveEvent]:
+        half, size = self.half, self.band.shape[0]
+        t = g - half
+        if t < half:
+            return []
+        # z[t, t − m] from row t; z[t, j] for j > t from row j (Z is symmetric)
+        own = self.band[t % size, :half + 1]
+        later = [self.band[j % size, j - t] for j in range(t + 1, g + 1)]
+        radius = float(max(own.max(), max(later)))
+        self.radius[t % self.ring] = radius
+        out = []
+        items = self.open["stillness"]
+        run = self._still_run
+        if run is not None and t > run[1] + 2 * half + 1:    # no later still frame can join
+            if items:
+                f = items.pop()
+                f.end = run[1] + half + 1
+                f.score = self._still_score(f.start, f.end)
+                self.ended.append(f)
+                out.append(self._event("end", f))
+            run = self._still_run = None
+        if radius < self.p.still_deg:
+            if run is None:
+                run = self._still_run = [t, t]
+            else:
+                run[1] = t                  # offline merges grown runs that touch
+        if run is None or run[1] != t:
+            return out
+        a, b = max(0, run[0] - half), min(g + 1, run[1] + half + 1)
+        if items:
+            f = items[0]
+            f.end, f.score = b, self._still_score(a, b)
+            out += self._growth(f)
+        elif b - a >= self.min_still:
+            f = _Open("stillness", a, b, self._still_score(a, b))
+            items.append(f)
+            out.append(self._event("begin", f))
+        else:
+            return out
+        self._mark(self.still, a, b)
+        return out
+
+    def _still_score(self, a: int, b: int) -> float:
+        r = self._mask(self.radius, a, b)
+        r = r[np.isfinite(r)]
+        return _score(float(r.mean()), self.p.still_deg) if r.size else 0.0
+
+    def _mark(self, mask: np.ndarray, a: int, b: int) -> None:
+        lo = max(a, self.g - self.ring + 1, 0)
+        if b > lo:
+            mask[np.arange(lo, b) % self.ring] = True
+
+    # ---- symmetric motion ---------------------------------------------------------
+    def _symmetric(self, g: int) -> list[LiveEvent]:
+        width = self.sym_smooth
+        ahead = (width - 1) // 2                  # future frames _smooth's centred mean takes
+        t = g - max(ahead, self.half)             # judged once stillness is known there
+        if t < 0:
+            return []
+        lo = max(0, t - (width - 1 - ahead))
+        vals = self._mask(self.zs_diag, lo, t + ahead + 1)
+        smooth = float(vals.mean())
+        moving = not self.still[t % self.ring]
+        out = []
+        items = self.open["symmetric"]
+        if smooth < self.p.symmetric_deg and moving:
+            if self._sym_run is None:
+                self._sym_run = t
+            a, b = self._sym_run, t + 1
+            score = _score(float(self._mask(self.zs_diag, a, b).mean()), self.p.symmetric_deg)
+            if items:
+                items[0].end, items[0].score = b, score
+                out += self._growth(items[0])
+            elif b - a >= self.min_sym:
+                f = _Open("symmetric", a, b, score)
+                items.append(f)
+                out.append(self._event("begin", f))
+            if b - a >= self.min_sym:
+                self._mark(self.symmetric_mask, a, b)
+        else:
+            self._sym_run = None
+            if items:
+                f = items.pop()
+                self.ended.append(f)
+                out.append(self._event("end", f))
+        return out
+
+    # ---- anti-phase ------------------------------------------------------------------
+    def _cumulate(self, g: int, diag_z: np.ndarray, diag_zs: np.ndarray) -> None:
+        """cum[g][k] = Σ over j ≤ g of angle[j − k, j] (lags 0..ap_lags)."""
+        size = self.cum_z.shape[0]
+        lags = self.ap_lags + 1
+        for cum, diag in ((self.cum_z, diag_z), (self.cum_zs, diag_zs)):
+            add = np.zeros(lags)
+            m = min(lags, diag.size)
+            add[:m] = diag[:m]
+            cum[g % size] = (cum[(g - 1) % size] if g else 0.0) + add
+
+    def _profiles(self, s: int, n: int, lags: int) -> tuple[np.ndarray, np.ndarray]:
+        """Lag profiles (mean angle per lag 0..lags) of Z and Z* over frames [s, n)."""
+        size = self.cum_z.shape[0]
+        k = np.arange(lags + 1)
+        before = s + k - 1                         # cum up to the frame before lag k's first
+        out = []
+        for cum in (self.cum_z, self.cum_zs):
+            top = cum[(n - 1) % size, :lags + 1]
+            low = np.where(before >= 0, cum[before % size, k], 0.0)
+            # below lag k's first element (row s) the sums only hold earlier rows' diagonals
+            out.append((top - low) / (n - s - k))
+        return out[0], out[1]
+
+    def _judge_window(self, s: int, n: int):
+        """The offline anti-phase test of one window [s, n): (s, n, cycle, band, diag) or None."""
+        p = self.p
+        lags = int((n - s) / 1.5)
+        pa, pb = self._profiles(s, n, lags)
+        cycle = _first_cycle(pa, self.min_lag, p.path_deg)
+        if cycle is None:
+            return None
+        lo, hi = int(np.floor(0.4 * cycle)), int(np.ceil(0.6 * cycle))
+        half = lo + int(np.argmin(pb[lo:hi + 1]))
+        band, diag = pb[half], pb[0]
+        if band < p.anti_phase_band_deg and band < diag - p.anti_phase_margin_deg \
+                and diag > p.symmetric_deg:
+            return (s, n, cycle, float(band), float(diag))
+        return None
+
+    def _anti_phase(self, g: int) -> list[LiveEvent]:
+        n = g + 1
+        s = max(0, n - self.ap_window)
+        if n - s < 3 * self.min_lag:
+            return []
+        mark = self._judge_window(s, n)
+        hop_window = n >= self.ap_window and s % self.ap_hop == 0
+        items = self.open["anti_phase"]
+        out = []
+        f = items[0] if items else None
+        if mark is not None:
+            if f is not None and s <= f.end:
+                f.marks = [m for m in f.marks if m[5]] + [mark + (hop_window,)]
+                f.end = max(f.end, n)
+                self._ap_summary(f)
+                out += self._growth(f)
+            else:
+                if f is not None:
+                    out += self._end_anti_phase(f)
+                f = _Open("anti_phase", s, n, 0.0, marks=[mark + (hop_window,)])
+                self._ap_summary(f)
+                items.append(f)
+                out.append(self._event("begin", f))
+        elif f is not None and s > f.end:        # no window to come can touch it
+            out += self._end_anti_phase(f)
+        return out
+
+    def _ap_summary(self, f: _Open) -> None:
+        marks = f.marks
+        f.period = float(np.median([m[2] for m in marks]))
+        band = float(np.mean([m[3] for m in marks]))
+        diag = float(np.mean([m[4] for m in marks]))
+        f.score = 0.5 * _score(band, self.p.anti_phase_band_deg) + 0.5 * _score(band, diag)
+
+    def _end_anti_phase(self, f: _Open) -> list[LiveEvent]:
+        self.open["anti_phase"].remove(f)
+        self.ended.append(f)
+        return [self._event("end", f)]
+
+    # ---- path repetitions -------------------------------------------------------------
+    def _paths(self, g: int, diag_z: np.ndarray, diag_zs: np.ndarray) -> list[LiveEvent]:
+        out = []
+        for motif, runs, diag in (("path_repetition", self.z_runs, diag_z),
+                                  ("reflected_path_repetition", self.zs_runs, diag_zs)):
+            open_lags = runs.step(g, diag)
+            items = self.open[motif]
+            is_open = np.zeros(runs.lags, bool)
+            is_open[open_lags] = True
+            # a run becomes evidence the frame its second occurrence reaches min_len
+            long_now = open_lags[(open_lags >= self.min_lag)
+                                 & (g - open_lags - runs.start[open_lags] == self.min_len)]
+            for lag in long_now:
+                a, b, mean = runs.run_of(int(lag), g)
+                out += self._follow(motif, int(lag), a, b, mean, items)
+            for f in list(items):
+                f.lags = {k for k in f.lags if is_open[k]}
+                if not f.lags:
+                    items.remove(f)
+                    self.ended.append(f)
+                    if f.live:
+                        out.append(self._event("end", f))
+                    continue
+                f.end = max(f.end, g - min(f.lags))
+                if f.lag in f.lags:
+                    _, _, f.mean = runs.run_of(f.lag, g)
+                    f.score = _score(f.mean, self._limit(motif))
+                if motif == "reflected_path_repetition" and f.live and (why := self._explained(f)):
+                    f.live = False
+                    out.append(self._event("end", f, explained_by=why))
+                elif f.live:
+                    out += self._growth(f)
+        self.ended = [f for f in self.ended if f.end > g - self.ring // 2]
+        return out
+
+    def _limit(self, motif: str) -> float:
+        return self.p.path_deg if motif == "path_repetition" else self.p.reflected_path_deg
+
+    def _follow(self, motif, lag, a, b, mean, items) -> list[LiveEvent]:
+        """A run of one lag just long enough: a neighbouring lag of a stripe followed
+        already (offline keeps the best of those), the next stretch of the same
+        cycle (offline chains them), or a new stripe."""
+        for f in items:
+            near = abs(lag - f.lag) <= max(3, 0.15 * f.lag) and _iou((a, b), (f.start, f.end)) > 0.3
+            chained = abs(lag - f.lag) <= 0.2 * max(lag, f.lag) and a <= f.end + 0.5 * f.lag
+            if not (near or chained):
+                continue
+            f.lags.add(lag)
+            if near and mean / (b - a) ** 0.5 < f.mean / max(1, f.end - f.start) ** 0.5:
+                f.start, f.lag, f.mean = a, lag, mean      # the better lag of one stripe
+            f.start = min(f.start, a)
+            f.end = max(f.end, b)
+            return []
+        f = _Open(motif, a, b, _score(mean, self._limit(motif)), lag=lag, mean=mean, lags={lag})
+        items.append(f)
+        if self._mostly(self.still, f) or (motif == "reflected_path_repetition"
+                                           and self._explained(f)):
+            f.live = False                  # offline drops it too: follow it silently
+            return []
+        return [self._event("begin", f)]
+
+    def _explained(self, f: _Open) -> str | None:
+        """Why a reflected path is no reflection of its own: an anti-phase cycle it
+        sits at half of, or a Z path at its lag (symmetric motion), as offline."""
+        extent = (f.start, f.end + f.lag)
+        for a in self.open["anti_phase"] + [e for e in self.ended if e.motif == "anti_phase"]:
+            if a.period and _overlap(extent, (a.start, a.end)) > 0.5:
+                if abs((f.lag / a.period) % 1.0 - 0.5) < 0.2:
+                    return "anti_phase"
+        for q in self.open["path_repetition"]:
+            if abs(q.lag - f.lag) <= max(3, 0.15 * f.lag) and _iou((f.start, f.end), (q.start, q.end)) > 0.3:
+                return "path_repetition"
+        if self._mostly(self.symmetric_mask, f):
+            return "symmetric"
+        return None
+
+
+def degrees(similarity_row: np.ndarray) -> np.ndarray:
+    """A row of Z or Z* as equivalent angles (paper metric), degrees."""
+    return equivalent_angle(1.0 - similarity_row, "paper")
+
+
+__all__ = ["RollingSpectrum", "LiveMotifs", "LiveEvent", "degrees"]
