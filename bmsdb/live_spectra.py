@@ -4,9 +4,10 @@ that run on it as it grows (the paper's §5.2; pure array code, nothing printed)
 :class:`RollingSpectrum` keeps the last ``window`` states (J joints, unit
 quaternions) in a ring. Each :meth:`~RollingSpectrum.push` adds one row of Z
 and of Z* — the new frame against every frame in the window and against its
-mirror image — with one matrix product of the window's states (W, 4·J) by the
-new frame and its mirror laid out block-diagonally (4·J, 2·J): O(W·J) per
-frame, the past never recomputed. Z* is symmetric when twins weigh the same
+mirror image — in one pass over the window's states (J, 4, W) with the
+paper metric's compiled kernel, the one
+:func:`bmsdb.spectra.bilateral_spectra` uses — O(W·J) per frame, the past
+never recomputed. Z* is symmetric when twins weigh the same
 (D(a, b*) = D(a*, b)), so that one product gives the row and the column. The
 rows equal :func:`bmsdb.spectra.bilateral_spectra` of the same window.
 
@@ -46,6 +47,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .motifs import MotifParams, _first_cycle, _frames, _iou, _overlap, _score
+from .spectra import _kernels
 from .spectra.metrics import check_twins, equivalent_angle, normalized_weights
 
 #: (w, x, y, z) -> (w, x, −y, −z): the mirror of one rotation
@@ -56,7 +58,7 @@ class RollingSpectrum:
     """Z and Z* of the last ``window`` frames of a stream (paper metric).
 
     ``twins`` (J,): the mirror permutation of the joints; ``weights`` (J,) or
-    None, equal for twins. Memory: the states (W, J, 4) and, with
+    None, equal for twins. Memory: the states (J, 4, W) and, with
     ``keep_matrix``, the two W×W spectra in ring order (for :meth:`matrices`).
     """
 
@@ -70,11 +72,11 @@ class RollingSpectrum:
             raise ParameterError("a rolling Z* needs each joint and its twin to weigh the same")
         self.window = int(window)
         self.joints = n_joints
-        self._ring = np.zeros((self.window, n_joints * 4))
+        # laid out as the paper kernel reads its columns: (sides, J, 4, frames)
+        self._ring = np.zeros((1, n_joints, 4, self.window))
+        self._probe = np.zeros((2, n_joints, 4))
+        self._out = np.zeros((1, 2, self.window))
         self._count = 0                        # frames pushed so far
-        self._probe = np.zeros((n_joints * 4, 2 * n_joints))
-        self._rows = np.arange(n_joints * 4)
-        self._cols = np.repeat(np.arange(n_joints), 4)
         self.keep_matrix = keep_matrix
         if keep_matrix:
             self._z = np.zeros((self.window, self.window))
@@ -94,7 +96,7 @@ class RollingSpectrum:
         """Ring slots of the window's frames, oldest first."""
         n = self.size
         head = self._count % self.window if self._count > self.window else 0
-        return (np.arange(n) + head) % self.window if self._count > self.window else np.arange(n)
+        return (np.arange(n) + head) % self.window
 
     def push(self, q) -> tuple[np.ndarray, np.ndarray]:
         """Add one frame's states (J, 4). -> (z, zs), each (size,), oldest frame
@@ -105,22 +107,22 @@ class RollingSpectrum:
             raise ParameterError(f"a frame's states must have shape ({self.joints}, 4), "
                                  f"got {q.shape}")
         slot = self._count % self.window
-        self._ring[slot] = q.ravel()
+        self._ring[0, :, :, slot] = q
         self._count += 1
-        mirrored = q[self.twins] * _MIRROR_SIGNS
-        # block-diagonal probe: column j holds joint j of q, column J + j of q*
-        self._probe[self._rows, self._cols] = q.ravel()
-        self._probe[self._rows, self._cols + self.joints] = mirrored.ravel()
+        # two rows against the window: the frame (-> Z) and its mirror (-> Z*, as
+        # D(a*, b) = D(a, b*))
+        self._probe[0] = q
+        self._probe[1] = q[self.twins] * _MIRROR_SIGNS
+        filled = self.size
+        out = self._out[:, :, :filled]
+        _kernels.paper_similarity(self._probe, self._ring[:, :, :, :filled], self.w, out)
         order = self._order()
-        dots = np.abs(self._ring[order] @ self._probe)           # (size, 2J)
-        z = dots[:, :self.joints] @ self.w
-        zs = dots[:, self.joints:] @ self.w
+        z, zs = out[0, 0][order], out[0, 1][order]
         if self.keep_matrix:
-            slots = order
-            self._z[slot, slots] = z
-            self._z[slots, slot] = z
-            self._zs[slot, slots] = zs
-            self._zs[slots, slot] = zs
+            self._z[slot, order] = z
+            self._z[order, slot] = z
+            self._zs[slot, order] = zs
+            self._zs[order, slot] = zs
         return z, zs
 
     def matrices(self) -> tuple[np.ndarray, np.ndarray]:
@@ -346,12 +348,13 @@ class LiveMotifs:
         if run is None or run[1] != t:
             return out
         a, b = max(0, run[0] - half), min(g + 1, run[1] + half + 1)
+        known = min(b, t + 1)            # radii after t are not known yet
         if items:
             f = items[0]
-            f.end, f.score = b, self._still_score(a, b)
+            f.end, f.score = b, self._still_score(a, known)
             out += self._growth(f)
         elif b - a >= self.min_still:
-            f = _Open("stillness", a, b, self._still_score(a, b))
+            f = _Open("stillness", a, b, self._still_score(a, known))
             items.append(f)
             out.append(self._event("begin", f))
         else:

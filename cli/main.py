@@ -47,6 +47,7 @@ COMMANDS = {
     "splice": ("splice", "Splice points between two clips."),
     "graph": ("splice", "Motion graphs: build, show, and walk them."),
     "serve": ("serve", "Browse the archive in a web browser."),
+    "live": ("live", "Analyse a live stream (TCP, stdin or a replay): spectrum rows and motif events."),
 }
 
 
