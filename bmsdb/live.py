@@ -208,8 +208,9 @@ class LiveSession:
         for row, index in rows:
             self.push(row, index)
 
-    def end_take(self, reason: str = "end") -> None:
-        """The take is over: open motifs end, a ``take`` end event."""
+    def end_take(self, reason: str = "end", frames: int | None = None) -> None:
+        """The take is over (``frames``: how many the source sent, when it knows):
+        open motifs end, a ``take`` end event."""
         if self._pending_bvh is not None:
             if not self._pending_bvh[3]:
                 self._pending_bvh = None
@@ -218,6 +219,8 @@ class LiveSession:
         take = self.take
         if take is None:
             return
+        if frames is not None:
+            take.frames = max(take.frames, int(frames))
         t = take.seconds(max(0, take.analysed - 1))
         for e in take.motifs.finish():
             self._emit(self._motif_event(take, e, t))
@@ -414,7 +417,7 @@ def dispatch(session: LiveSession, item, dropped: int = 0) -> None:
         session.start_take(item.skeleton, item.fps, item.name, layout=item.layout,
                            angle_unit=item.angle_unit)
     elif isinstance(item, TakeEnd):
-        session.end_take(item.reason)
+        session.end_take(item.reason, item.frames)
     elif isinstance(item, StreamError):
         session.error(item.line, item.message)
     if dropped:
@@ -524,7 +527,7 @@ def parse_listen_address(text: str) -> tuple[str, int]:
     """``tcp://HOST:PORT`` (or HOST:PORT) -> (host, port)."""
     rest = text[len("tcp://"):] if text.startswith("tcp://") else text
     host, sep, port = rest.rpartition(":")
-    if not sep or not port.isdigit() or not host:
+    if "://" in rest or not sep or not port.isdigit() or not host or int(port) > 65535:
         raise ParameterError(f"listen address {text!r}: give tcp://HOST:PORT, "
                              "e.g. tcp://127.0.0.1:7001")
     return host.strip("[]"), int(port)
