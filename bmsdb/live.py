@@ -132,19 +132,49 @@ class _Take:
         self.twins = mirror_permutation(skeleton, names)
         self.spectrum = RollingSpectrum(self.twins, self.window, keep_matrix=False)
         self.motifs = LiveMotifs(self.rate, self.window, options.params)
+        # the source frame of each analysis frame still in reach of an event (frames
+        # the queue dropped leave gaps: the spectrum has none, the stream time has)
+        self.source = np.zeros(self.motifs.ring, np.int64)
         self.frames = 0                   # source frames seen
         self.analysed = 0                 # analysis frames in the spectrum
         self.phrase_len = max(4, int(round(options.phrase_s * self.rate)))
         self.recent = deque(maxlen=self.phrase_len)   # (analysis frame, source values)
         self.last_match = -10 ** 9
 
-    def seconds(self, analysis_frame: float) -> float:
-        return round(float(analysis_frame) * self.step / self.fps, 4)
+    def source_frame(self, g: int) -> int:
+        return int(self.source[g % self.source.size])
+
+    def seconds(self, g: int) -> float:
+        """Stream time of analysis frame g."""
+        return round(self.source_frame(g) / self.fps, 4)
+
+    def duration(self, frames: float) -> float:
+        return round(float(frames) * self.step / self.fps, 4)
 
     def interval(self, a: int, b: int) -> list[float]:
         """Analysis frames [a, b) -> seconds [start, end), as offline maps them:
-        source frames [a·step, (b − 1)·step + 1)."""
-        return [self.seconds(a), round(((b - 1) * self.step + 1) / self.fps, 4)]
+        source frames [source(a), source(b − 1) + 1)."""
+        return [self.seconds(a), round((self.source_frame(b - 1) + 1) / self.fps, 4)]
+
+
+_WARM = threading.Event()
+
+
+def warm_kernels() -> None:
+    """Load the compiled kernels a frame needs (seconds on a cold start), once per
+    process, before any frame is waiting: a source thread's frames would otherwise
+    pile up behind the first one and be dropped."""
+    if _WARM.is_set():
+        return
+    from .skeleton import Skeleton
+    tiny = Skeleton(name="warm", names=("root", "bone"), parents=np.array([-1, 0]),
+                    offsets=np.zeros((2, 3)), channels=(("tx", "ty", "tz", "rz", "ry", "rx"),
+                                                        ("rz", "ry", "rx")),
+                    rotation_orders=("zyx", "zyx"), end_sites=np.zeros((2, 3)),
+                    metres_per_unit=1.0)
+    local_quaternions(tiny, np.zeros((1, 9)), channel_layout(tiny))
+    RollingSpectrum(np.arange(2), 2).push(np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)))
+    _WARM.set()
 
 
 class LiveSession:
@@ -157,6 +187,7 @@ class LiveSession:
 
     def __init__(self, on_event, *, options: LiveOptions | None = None, archive=None,
                  on_frame=None):
+        warm_kernels()
         self.on_event = on_event
         self.on_frame = on_frame
         self.options = options or LiveOptions()
@@ -221,7 +252,7 @@ class LiveSession:
             return
         if frames is not None:
             take.frames = max(take.frames, int(frames))
-        t = take.seconds(max(0, take.analysed - 1))
+        t = take.seconds(max(0, take.analysed - 1)) if take.analysed else 0.0
         for e in take.motifs.finish():
             self._emit(self._motif_event(take, e, t))
         self._emit({"t": round(take.frames / take.fps, 4), "event": "take", "take": take.number,
@@ -247,7 +278,7 @@ class LiveSession:
         k = take.frames if index is None else int(index)
         take.frames = max(take.frames, k + 1)
         if k % take.step == 0:
-            self.analyse(values)
+            self.analyse(values, source_frame=k)
 
     def _step(self, fps: float) -> int:
         return max(1, int(round(fps / self.options.analysis_fps)))
@@ -261,6 +292,8 @@ class LiveSession:
         z_deg, zs_deg = degrees(z), degrees(zs)
         g = take.analysed
         take.analysed += 1
+        take.source[g % take.source.size] = (g * take.step if source_frame is None
+                                             else source_frame)
         t = take.seconds(g)
         for e in take.motifs.step(z_deg, zs_deg):
             self._emit(self._motif_event(take, e, t))
@@ -279,7 +312,7 @@ class LiveSession:
                "interval": take.interval(e.start, e.end),
                "partner": None if e.partner_start is None else take.interval(e.partner_start,
                                                                            e.partner_end),
-               "period": None if e.period is None else take.seconds(e.period),
+               "period": None if e.period is None else take.duration(e.period),
                "score": e.score}
         out.update(e.extra)
         return out
@@ -320,12 +353,16 @@ class LiveSession:
         return hits
 
     # ---- events -------------------------------------------------------------------------
+    def _now(self) -> float:
+        take = self.take
+        return 0.0 if take is None or not take.analysed else take.seconds(take.analysed - 1)
+
     def error(self, line: int | None, message: str) -> None:
-        t = 0.0 if self.take is None else self.take.seconds(max(0, self.take.analysed - 1))
+        t = self._now()
         self._emit({"t": t, "event": "error", "line": line, "message": message})
 
     def dropped(self, count: int) -> None:
-        t = 0.0 if self.take is None else self.take.seconds(max(0, self.take.analysed - 1))
+        t = self._now()
         self._emit({"t": t, "event": "dropped", "frames": int(count),
                     "message": f"the analysis fell behind: {count} analysis frames dropped"})
 

@@ -5,8 +5,8 @@ that run on it as it grows (the paper's §5.2; pure array code, nothing printed)
 quaternions) in a ring. Each :meth:`~RollingSpectrum.push` adds one row of Z
 and of Z* — the new frame against every frame in the window and against its
 mirror image — in one pass over the window's states (J, 4, W) with the
-paper metric's compiled kernel, the one
-:func:`bmsdb.spectra.bilateral_spectra` uses — O(W·J) per frame, the past
+inner loop of the paper metric's compiled kernel (the one
+:func:`bmsdb.spectra.bilateral_spectra` uses) — O(W·J) per frame, the past
 never recomputed. Z* is symmetric when twins weigh the same
 (D(a, b*) = D(a*, b)), so that one product gives the row and the column. The
 rows equal :func:`bmsdb.spectra.bilateral_spectra` of the same window.
@@ -44,6 +44,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from .errors import ParameterError
 from .motifs import MotifParams, _first_cycle, _frames, _iou, _overlap, _score
@@ -52,6 +53,20 @@ from .spectra.metrics import check_twins, equivalent_angle, normalized_weights
 
 #: (w, x, y, z) -> (w, x, −y, −z): the mirror of one rotation
 _MIRROR_SIGNS = np.array([1.0, 1.0, -1.0, -1.0])
+
+
+@njit(fastmath=True, cache=True, nogil=True)
+def _two_rows(b, probe, w, n, row0, row1):  # pragma: no cover - compiled
+    """row0[j], row1[j] = Σ_k w[k]·|probe[0 or 1, k]·b[k, :, j]| for j < n: the paper
+    kernel's inner loop (both rows share each load of b), serial — a thread pool
+    costs more than two rows of work."""
+    for j in range(n):
+        row0[j] = 0.0
+        row1[j] = 0.0
+    for k in range(b.shape[0]):
+        _kernels._add_abs_dots_two_rows(
+            row0, row1, b, k, 0, n, probe[0, k, 0], probe[0, k, 1], probe[0, k, 2],
+            probe[0, k, 3], probe[1, k, 0], probe[1, k, 1], probe[1, k, 2], probe[1, k, 3], w[k])
 
 
 class RollingSpectrum:
@@ -114,10 +129,9 @@ class RollingSpectrum:
         self._probe[0] = q
         self._probe[1] = q[self.twins] * _MIRROR_SIGNS
         filled = self.size
-        out = self._out[:, :, :filled]
-        _kernels.paper_similarity(self._probe, self._ring[:, :, :, :filled], self.w, out)
+        _two_rows(self._ring[0], self._probe, self.w, filled, self._out[0, 0], self._out[0, 1])
         order = self._order()
-        z, zs = out[0, 0][order], out[0, 1][order]
+        z, zs = self._out[0, 0][order], self._out[0, 1][order]
         if self.keep_matrix:
             self._z[slot, order] = z
             self._z[order, slot] = z

@@ -183,14 +183,14 @@ def test_the_queue_drops_the_oldest_frames_and_counts_them():
 
 
 def test_a_stream_faster_than_the_analysis_drops_frames_and_says_so(walk):
-    events = []
-    session = LiveSession(events.append)
+    events, rows = [], []
+    session = LiveSession(events.append, on_frame=rows.append)
     slow = session.analyse
 
-    def analyse_slowly(values):
+    def analyse_slowly(values, source_frame=None):
         import time
         time.sleep(0.01)
-        slow(values)
+        slow(values, source_frame)
 
     session.analyse = analyse_slowly
     replay(walk, session, speed=math.inf, max_backlog_s=0.1)   # 3 frames of backlog
@@ -199,3 +199,8 @@ def test_a_stream_faster_than_the_analysis_drops_frames_and_says_so(walk):
     end = events[-1]
     assert end["event"] == "take" and end["analysed"] + sum(e["frames"] for e in dropped) \
         == -(-walk.frames // 4)
+    # the stream time goes on across the gaps: events say when, in the take's seconds
+    assert end["frames"] == walk.frames
+    times = [r["t"] for r in rows if r["kind"] == "frame"]
+    assert len(times) == end["analysed"] and times == sorted(times)
+    assert times[-1] == round(4 * ((walk.frames - 1) // 4) / walk.fps, 4)   # the newest kept

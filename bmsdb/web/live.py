@@ -21,7 +21,7 @@ from collections import deque
 
 import numpy as np
 from starlette.applications import Starlette
-from starlette.responses import FileResponse, JSONResponse, RedirectResponse
+from starlette.responses import FileResponse, JSONResponse, RedirectResponse, Response
 from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
 from starlette.websockets import WebSocket, WebSocketDisconnect
@@ -149,7 +149,10 @@ def create_live_app(hub: LiveHub, *, on_startup=None, allowed_hosts=None) -> Sta
     def home(request):
         return RedirectResponse("/live")
 
-    routes = [Route("/", home), *live_routes(hub),
+    def no_favicon(request):
+        return Response(status_code=204)
+
+    routes = [Route("/", home), Route("/favicon.ico", no_favicon), *live_routes(hub),
               Mount("/static", StaticFiles(directory=STATIC), name="static")]
     middleware = [Middleware(TrustedHostMiddleware, allowed_hosts=allowed_hosts)] if allowed_hosts else []
     return Starlette(routes=routes, middleware=middleware, lifespan=lifespan)
