@@ -134,10 +134,12 @@ async def _on_crash(request: Request, exc: Exception) -> JSONResponse:
 
 # ---- the app ----------------------------------------------------------------------------
 def create_app(service: BrowserService, *, warm: bool = True,
-               allowed_hosts: list[str] | None = None, close_archive: bool = True) -> Starlette:
+               allowed_hosts: list[str] | None = None, close_archive: bool = True,
+               live=None) -> Starlette:
     """The Starlette app over a service. ``warm``: fill the caches in a background
     thread from start-up; ``allowed_hosts``: Host headers to answer (a guard
-    against DNS rebinding when bound to loopback; None answers any)."""
+    against DNS rebinding when bound to loopback; None answers any); ``live``: a
+    :class:`~bmsdb.web.live.LiveHub` whose page is then served at /live."""
 
     def page(file: str):
         def endpoint(request: Request) -> Response:
@@ -233,6 +235,9 @@ def create_app(service: BrowserService, *, warm: bool = True,
         Route("/api/cross.png", cross_png),
         Mount("/static", StaticFiles(directory=STATIC), name="static"),
     ]
+    if live is not None:
+        from .live import live_routes
+        routes[-1:-1] = live_routes(live)
 
     @asynccontextmanager
     async def lifespan(app):
