@@ -66,27 +66,45 @@ def percentiles(values, qs=(50, 99)):
 
 
 def bench_live(clip, speed: float, window_s: float) -> dict:
-    events, arrivals, latencies, cpu = [], {}, [], []
-    emitted = []
-    memory = []
-    session = LiveSession(lambda e: (events.append(e), emitted.append(time.monotonic())),
-                          options=LiveOptions(window_s=window_s))
+    # everything the bench records is preallocated, so the memory samples are the library's
+    arrivals = np.full(clip.frames, np.nan)
+    latencies, cpu = np.zeros(clip.frames), np.zeros(clip.frames)
+    delays = np.zeros(clip.frames)
+    count = {"analysed": 0, "events": 0, "delays": 0, "dropped": 0, "begins": 0}
+    motifs, memory = set(), []
+    minute = int(60 * clip.fps)
+
+    def on_event(e):
+        count["events"] += 1
+        if e["event"] == "dropped":
+            count["dropped"] += e["frames"]
+        elif e["event"] in ("begin", "update", "end"):
+            count["begins"] += e["event"] == "begin"
+            motifs.add(e["motif"])
+            frame = int(round(e["t"] * clip.fps))
+            if 0 <= frame < clip.frames and np.isfinite(arrivals[frame]):
+                delays[count["delays"]] = time.monotonic() - arrivals[frame]
+                count["delays"] += 1
+
+    session = LiveSession(on_event, options=LiveOptions(window_s=window_s))
     analyse = session.analyse
 
     def timed(values, source_frame=None):
         t0, c0 = time.perf_counter(), time.thread_time()
         analyse(values, source_frame)
-        latencies.append(time.perf_counter() - t0)
-        cpu.append(time.thread_time() - c0)
-        if len(latencies) % 1800 == 0:            # each minute of stream at 30 Hz
-            memory.append(rss_mb())
+        k = count["analysed"]
+        latencies[k] = time.perf_counter() - t0
+        cpu[k] = time.thread_time() - c0
+        count["analysed"] += 1
+        if source_frame is not None and source_frame // minute != (source_frame - 4) // minute:
+            memory.append(rss_mb())              # each minute of stream
 
     session.analyse = timed
 
     def stamped(items):
         for item in items:
             index = getattr(item, "index", None)
-            if index is not None:
+            if index is not None and index < clip.frames:
                 arrivals[index] = time.monotonic()
             yield item
 
@@ -94,20 +112,13 @@ def bench_live(clip, speed: float, window_s: float) -> dict:
     start = time.monotonic()
     run_items(stamped(clip_items(clip, speed)), session, max_backlog_s=1.0)
     wall = time.monotonic() - start
-    dropped = sum(e["frames"] for e in events if e["event"] == "dropped")
-    delays = []
-    for e, at in zip(events, emitted):
-        if e["event"] in ("begin", "update", "end") and e["event"] != "take":
-            frame = int(round(e["t"] * clip.fps))
-            if frame in arrivals:
-                delays.append(at - arrivals[frame])
-    motifs = [e for e in events if e["event"] == "begin"]
+    n = count["analysed"]
     return {"frames": clip.frames, "wall_s": wall, "fps": clip.frames / wall,
-            "x_real_time": clip.frames / clip.fps / wall, "dropped": dropped,
-            "analysed": len(latencies), "latency_ms": [1e3 * v for v in percentiles(latencies)],
-            "cpu_ms": [1e3 * v for v in percentiles(cpu)],
-            "delay_ms": [1e3 * v for v in percentiles(delays)], "events": len(events),
-            "begins": len(motifs), "motifs": sorted({e["motif"] for e in motifs}),
+            "x_real_time": clip.frames / clip.fps / wall, "dropped": count["dropped"],
+            "analysed": n, "latency_ms": [1e3 * v for v in percentiles(latencies[:n])],
+            "cpu_ms": [1e3 * v for v in percentiles(cpu[:n])],
+            "delay_ms": [1e3 * v for v in percentiles(delays[:count["delays"]])],
+            "events": count["events"], "begins": count["begins"], "motifs": sorted(motifs),
             "memory_mb": memory}
 
 
@@ -142,7 +153,8 @@ def main(argv=None) -> int:
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--speed", type=float, default=10.0)
     parser.add_argument("--window", type=float, default=60.0)
-    parser.add_argument("--stumpi-updates", type=int, default=3000)
+    parser.add_argument("--stumpi-updates", type=int, default=2000)
+    parser.add_argument("--no-stumpi", action="store_true")
     args = parser.parse_args(argv)
     clip, names = long_stream(args.minutes)
     print(f"stream: {clip.frames} frames at {clip.fps:g} fps ({clip.frames / clip.fps / 60:.1f} min), "
@@ -158,6 +170,8 @@ def main(argv=None) -> int:
           f"{', '.join(r['motifs'])})")
     print("  resident memory (MB) at start and each stream minute: "
           + " ".join(f"{m:.0f}" for m in r["memory_mb"]))
+    if args.no_stumpi:
+        return 0
     try:
         s = bench_stumpi(clip, args.window, args.stumpi_updates)
     except ImportError:

@@ -307,8 +307,9 @@ class LiveSession:
             self.on_frame({"kind": "frame", "take": take.number, "frame": g, "t": t,
                            "z_deg": z_deg, "zs_deg": zs_deg, "positions": positions})
 
-    def _motif_event(self, take: _Take, e, t: float) -> dict:
-        out = {"t": t, "event": e.kind, "take": take.number, "motif": e.motif,
+    def _motif_event(self, take: _Take, event, t: float) -> dict:
+        e = event.finding
+        out = {"t": t, "event": event.kind, "take": take.number, "motif": e.motif,
                "interval": take.interval(e.start, e.end),
                "partner": None if e.partner_start is None else take.interval(e.partner_start,
                                                                            e.partner_end),

@@ -47,7 +47,7 @@ import numpy as np
 from numba import njit
 
 from .errors import ParameterError
-from .motifs import MotifParams, _first_cycle, _frames, _iou, _overlap, _score
+from .motifs import Finding, MotifParams, _first_cycle, _frames, _iou, _overlap, _score
 from .spectra import _kernels
 from .spectra.metrics import check_twins, equivalent_angle, normalized_weights
 
@@ -150,19 +150,13 @@ class RollingSpectrum:
 # ---- events -----------------------------------------------------------------------
 @dataclass
 class LiveEvent:
-    """``kind`` begin | update | end; frames of the take at the analysis rate
-    (0-based, end exclusive); ``at`` the frame whose row made the event."""
+    """``kind`` begin | update | end of an occurrence (a :class:`~bmsdb.motifs.Finding`
+    in analysis frames of the take, 0-based, end exclusive); ``at`` the frame whose
+    row made the event."""
 
     kind: str
-    motif: str
     at: int
-    start: int
-    end: int
-    score: float
-    partner_start: int | None = None
-    partner_end: int | None = None
-    period: float | None = None
-    extra: dict = field(default_factory=dict)
+    finding: Finding
 
 
 @dataclass
@@ -319,8 +313,8 @@ class LiveMotifs:
         partner = (None, None) if f.lag is None else (f.start + f.lag,
                                                       min(self.g + 1, f.end + f.lag))
         period = f.period if f.period is not None else (None if f.lag is None else float(f.lag))
-        return LiveEvent(kind, f.motif, self.g, f.start, f.end, round(float(f.score), 4),
-                         partner[0], partner[1], period, extra)
+        return LiveEvent(kind, self.g, Finding(f.motif, f.start, f.end, round(float(f.score), 4),
+                                               partner[0], partner[1], period, extra))
 
     def _growth(self, f: _Open) -> list[LiveEvent]:
         return [self._event("update", f)] if f.live and f.end - f.reported >= self.update_every else []

@@ -17,16 +17,12 @@ from bmsdb.live_spectra import RollingSpectrum
 from bmsdb.motifs import analyse_clip
 from bmsdb.spectra import bilateral_spectra
 from conftest import FIXTURES, ROOT
+from test_motifs import salsa  # noqa: F401  (the fixture: 60_10 at its sheet's rate)
 
 sys.path.insert(0, str(ROOT / "bench"))
 from motif_truth import phrase_items  # noqa: E402
 
 BVH = FIXTURES.parent / "bvh" / "002_01.bvh"
-
-
-@pytest.fixture(scope="module")
-def salsa():
-    return bmsdb.read_clip(FIXTURES / "60_10.amc", meta=FIXTURES / "cmu-mocap-index.tsv")
 
 
 @pytest.fixture(scope="module")

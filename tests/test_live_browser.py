@@ -5,7 +5,6 @@ tests/test_web_browser.py drives it)."""
 from __future__ import annotations
 
 import threading
-import time
 
 import pytest
 
@@ -14,20 +13,10 @@ from bmsdb.live import LiveSession, replay
 from bmsdb.web.live import LiveHub, create_live_app
 from bmsdb.web.testing import background_server, chromium_missing, headless_chromium
 from conftest import FIXTURES, ROOT
+from test_web_browser import wait_for
 
 missing = chromium_missing()
 pytestmark = pytest.mark.skipif(missing is not None, reason=f"no headless browser: {missing}")
-
-
-def wait_for(driver, script, timeout=60.0, what=None):
-    deadline = time.monotonic() + timeout
-    while True:
-        value = driver.execute_script(f"return ({script});")
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what or script}")
-        time.sleep(0.1)
 
 
 def lit_pixels(driver) -> int:
