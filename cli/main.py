@@ -44,6 +44,7 @@ COMMANDS = {
     "graph": ("splice", "Motion graphs: build, show, and walk them."),
     "serve": ("serve", "Browse the archive in a web browser."),
     "symmetry": ("symmetry", "How symmetric a walk is, body part by body part."),
+    "live": ("live", "Analyse a live stream (TCP, stdin or a replay): spectrum rows and motif events."),
 }
 
 
