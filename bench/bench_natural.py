@@ -14,7 +14,8 @@ people; bouts.json). Reports, in one run:
 * boundary precision, recall and F at ±1 s and ±2 s (mir_eval.segment.detection)
   of bmsdb.segmentation, beside the old single-scale segmentation of the motifs;
 * per bout, the motifs detect_motifs reports against those its spectrum shows,
-  checked by a slow reference written out here (lag profiles of Z and Z*).
+  read by the slow reference tests/naive_motif_truth.py (lag profiles of Z and
+  Z* written out cell by cell: a cycle T, Z*'s band at T/2 against Z there).
 
 Goals (issue 18): motif F1 >= 0.85; boundary F@1s >= 0.85; precision@10 >= 0.8
 and >= 0.7 across takes, ahead of every baseline.
@@ -34,6 +35,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
 
 import bmsdb  # noqa: E402
 from bmsdb.index import PoseIndex  # noqa: E402
@@ -43,6 +45,7 @@ from bmsdb.query import NATURAL_SPACING, make_phrase, search_phrase  # noqa: E40
 from bmsdb.segmentation import segment  # noqa: E402
 from bmsdb.spectra import bilateral_spectra, equivalent_angle, rapidity  # noqa: E402
 from bmsdb.spectra.metrics import embed  # noqa: E402
+import naive_motif_truth  # noqa: E402  (the slow reference of what a bout's spectrum shows)
 
 RATE = 30.0
 TOP = 10
@@ -294,28 +297,6 @@ def segmentation(takes):
 
 
 # ---- motifs per bout -------------------------------------------------------------------
-def shown_by_spectrum(z_deg, zs_deg, fps, p: MotifParams) -> set:
-    """What the bout's spectra show, read slowly from its lag profiles: a Z cycle
-    (path repetition), Z* near 1 on the diagonal (symmetric), a Z* band at half
-    the cycle far under Z*'s own diagonal (anti-phase)."""
-    n = z_deg.shape[0]
-    prof = [float(np.mean([z_deg[i, i + lag] for i in range(n - lag)])) for lag in range(n // 2)]
-    prof_s = [float(np.mean([zs_deg[i, i + lag] for i in range(n - lag)])) for lag in range(n // 2)]
-    shown = set()
-    lo = int(p.min_lag_s * fps)
-    cycle = next((lag for lag in range(lo, len(prof) - 1) if prof[lag] <= prof[lag - 1]
-                  and prof[lag] <= prof[lag + 1] and prof[lag] < 1.5 * p.path_deg), None)
-    if cycle is not None:
-        shown.add("path_repetition")
-    if np.mean(np.diagonal(zs_deg)) < p.symmetric_deg:
-        shown.add("symmetric")
-    elif cycle is not None:
-        band = min(prof_s[int(0.4 * cycle):int(0.6 * cycle) + 1])
-        if band < prof_s[0] - p.anti_phase_margin_deg and band < 1.5 * p.anti_phase_band_deg:
-            shown.add("anti_phase")
-    return shown
-
-
 def motifs_per_bout(takes):
     p = MotifParams()
     kinds = ("path_repetition", "symmetric", "anti_phase")
@@ -330,13 +311,13 @@ def motifs_per_bout(takes):
             rate = RATE
             rap = rapidity(take["states"][idx], rate, unit="deg/s")
             found = {f.motif for f in detect_motifs(z, zs, rap, rate, p)} & set(kinds)
-            shown = shown_by_spectrum(z, zs, rate, p)
+            shown = naive_motif_truth.bout_truth(z, zs, rate)["motifs"]
             tp += len(found & shown)
             fp += len(found - shown)
             fn += len(shown - found)
             rows.append((take["name"], b["label"], sorted(shown), sorted(found)))
     print("motifs per labelled bout (path repetition, symmetric, anti-phase): found by detect_motifs"
-          " against shown by the spectrum (slow lag-profile reading)")
+          " against shown by the spectrum (the slow reference tests/naive_motif_truth.py)")
     for name, label, shown, found in rows:
         mark = "" if shown == found else "   <- differs"
         print(f"  {name} {label:17s} shown {', '.join(shown) or '-':45s} found {', '.join(found) or '-'}{mark}")

@@ -107,6 +107,13 @@ class MotifParams:
     min_symmetric_s: float = 1.0
     anti_phase_window_s: float = 3.0
     anti_phase_margin_deg: float = 4.0
+    # natural alternating exercises (set on the labelled takes of issue 18, CMU
+    # 13_29-13_31): knee raises, twists and one-hand toe touches cycle in 2.5-4 s,
+    # their Z* band at T/2 lies at 14-22° (not a copy's <12°) but 7-29° under
+    # Z there; symmetric exercises have Z* over Z at T/2 (contrast < 0)
+    anti_phase_max_window_s: float = 9.0    # longest scan window (cycles up to 6 s)
+    anti_phase_cycle_deg: float = 16.0      # Z at the cycle T: a natural repeat, not a copy
+    anti_phase_contrast_deg: float = 6.0    # Z − Z* at T/2 that makes a band without a clean one
 
     def __post_init__(self):
         for name, value in asdict(self).items():
@@ -368,50 +375,91 @@ def lag_profile(angle: np.ndarray, max_lag: int) -> np.ndarray:
 
 
 def anti_phase(z_deg, zs_deg, fps: float, p: MotifParams) -> list[Finding]:
-    """Windows with a Z cycle T and a Z* band at half of it; merged into intervals."""
+    """Windows with a Z cycle T and a Z* band at half of it; merged into intervals.
+
+    Windows of ``anti_phase_window_s`` and its multiples up to
+    ``anti_phase_max_window_s`` (a knee raise or a twist cycles in 2.5-4 s, a
+    stride in 1 s), every 0.5 s. A window is anti-phase when its Z lag profile
+    has a cycle T (:func:`_first_cycle` under ``anti_phase_cycle_deg``), its Z*
+    diagonal is not symmetric, and Z*'s profile at 0.4-0.6 T is either under
+    ``anti_phase_band_deg`` and ``anti_phase_margin_deg`` under the Z* diagonal
+    (gait: a faint contrast, a clean band) or at least ``anti_phase_contrast_deg``
+    under both Z's profile there and the Z* diagonal (natural alternating
+    exercises: the mirrored pose returns at T/2, the pose itself does not).
+    Findings carry ``extra["contrast"]``, the mean of Z − Z* at the half cycle."""
     n = z_deg.shape[0]
-    window = min(n, _frames(p.anti_phase_window_s, fps))
     min_lag = _frames(p.min_lag_s, fps)
-    if window < 3 * min_lag:
-        return []
     hop = max(1, _frames(0.5, fps))
-    starts = list(range(0, n - window + 1, hop))
-    if starts[-1] != n - window:
-        starts.append(n - window)
     marked = []
-    for s in starts:
-        za = z_deg[s:s + window, s:s + window]
-        zb = zs_deg[s:s + window, s:s + window]
+    for window in _anti_phase_windows(n, fps, p):
         max_lag = int(window / 1.5)
-        pa = lag_profile(za, max_lag)
-        pb = lag_profile(zb, max_lag)
-        cycle = _first_cycle(pa, min_lag, p.path_deg)
-        if cycle is None:
-            continue
-        lo, hi = int(np.floor(0.4 * cycle)), int(np.ceil(0.6 * cycle))
-        half = lo + int(np.argmin(pb[lo:hi + 1]))
-        band, diag = pb[half], pb[0]
-        if band < p.anti_phase_band_deg and band < diag - p.anti_phase_margin_deg \
-                and diag > p.symmetric_deg:
-            marked.append((s, s + window, cycle, band, diag))
+        starts = list(range(0, n - window + 1, hop))
+        if starts[-1] != n - window:
+            starts.append(n - window)
+        pas = windowed_lag_profiles(z_deg, starts, window, max_lag)
+        pbs = windowed_lag_profiles(zs_deg, starts, window, max_lag)
+        for s, pa, pb in zip(starts, pas, pbs):
+            cycle = _first_cycle(pa, min_lag, p.anti_phase_cycle_deg, rise=p.path_deg / 2)
+            if cycle is None:
+                continue
+            lo, hi = int(np.floor(0.4 * cycle)), int(np.ceil(0.6 * cycle))
+            half = lo + int(np.argmin(pb[lo:hi + 1]))
+            band, diag, contrast = pb[half], pb[0], pa[half] - pb[half]
+            if diag <= p.symmetric_deg or band >= diag - p.anti_phase_margin_deg:
+                continue
+            clean = band < p.anti_phase_band_deg and cycle_is_path(pa[cycle], p)
+            if clean or contrast >= p.anti_phase_contrast_deg:
+                marked.append((s, s + window, cycle, band, diag, contrast, pa[half]))
     out = []
-    for group in _merge_windows(marked):
+    for group in _merge_windows(sorted(marked)):
         a, b = group[0][0], max(g[1] for g in group)
         period = float(np.median([g[2] for g in group]))
         band = float(np.mean([g[3] for g in group]))
         diag = float(np.mean([g[4] for g in group]))
-        # confidence: how far under the limit the band is, and how far under the
-        # Z* diagonal (the contrast that makes it anti-phase and not symmetric)
-        score = 0.5 * _score(band, p.anti_phase_band_deg) + 0.5 * _score(band, diag)
-        out.append(Finding("anti_phase", a, b, score, None, None, period))
+        z_half = float(np.mean([g[6] for g in group]))
+        # confidence: how far the band is under the limit (or under Z at the half
+        # cycle, when that is higher), and how far under the Z* diagonal (the
+        # contrast that makes it anti-phase and not symmetric)
+        score = 0.5 * _score(band, max(p.anti_phase_band_deg, z_half)) + 0.5 * _score(band, diag)
+        out.append(Finding("anti_phase", a, b, score, None, None, period,
+                           extra={"contrast": float(np.median([g[5] for g in group]))}))
     return out
 
 
-def _first_cycle(profile: np.ndarray, min_lag: int, limit: float) -> int | None:
-    """The first local minimum of a lag profile past min_lag that is under limit."""
+def cycle_is_path(angle_at_cycle: float, p: MotifParams) -> bool:
+    """A cycle close enough to a copy to count as gait (the planted walks)."""
+    return angle_at_cycle < p.path_deg
+
+
+def _anti_phase_windows(n: int, fps: float, p: MotifParams) -> list[int]:
+    """Window lengths (frames) of the anti-phase scan: the base window and its
+    multiples up to the longest, none longer than the clip; [] if too short."""
+    base = _frames(p.anti_phase_window_s, fps)
+    longest = max(base, _frames(p.anti_phase_max_window_s, fps))
+    sizes = sorted({min(n, k * base) for k in range(1, longest // base + 1)})
+    return [w for w in sizes if w >= 3 * _frames(p.min_lag_s, fps)]
+
+
+def windowed_lag_profiles(angle: np.ndarray, starts, window: int, max_lag: int) -> np.ndarray:
+    """Lag profiles of the square windows angle[s:s+window, s:s+window]: row k,
+    lag l = mean of angle[i, i + l] for i in [s_k, s_k + window − l). Running sums
+    along each diagonal, so every window costs O(max_lag).
+    (N, N), K starts -> (K, max_lag + 1)."""
+    starts = np.asarray(starts, dtype=np.intp)
+    out = np.empty((starts.size, max_lag + 1))
+    for lag in range(max_lag + 1):
+        sums = np.concatenate([[0.0], np.cumsum(np.diagonal(angle, lag))])
+        count = window - lag
+        out[:, lag] = (sums[starts + count] - sums[starts]) / count
+    return out
+
+
+def _first_cycle(profile: np.ndarray, min_lag: int, limit: float, rise: float) -> int | None:
+    """The first local minimum of a lag profile past min_lag that is under limit
+    and that the profile has risen more than ``rise`` to before it."""
     for lag in range(min_lag, profile.size - 1):
         if profile[lag] <= profile[lag - 1] and profile[lag] <= profile[lag + 1] \
-                and profile[lag] < limit and profile[:lag].max() - profile[lag] > limit / 2:
+                and profile[lag] < limit and profile[:lag].max() - profile[lag] > rise:
             return lag
     return None
 
@@ -466,6 +514,7 @@ def detect_motifs(z_deg: np.ndarray, zs_deg: np.ndarray, rapidity_dps: np.ndarra
         anti_diagonal_runs(zs_deg, p.reflected_path_deg, min_len, reach, smooth),
         "palindromic_anti_phase", p.reflected_path_deg)
     anti = anti_phase(z_deg, zs_deg, fps, p)
+    paths = [f for f in paths if not _explained_by_anti_phase(f, anti, p)]
     zs_diag = _smooth(np.diagonal(zs_deg), smooth)
     symmetric_mask = np.zeros(n, bool)
     for f in sym:
@@ -531,6 +580,20 @@ def _explained_reflection(f: Finding, paths, anti) -> bool:
                 return True
     for q in paths:  # symmetric motion: Z* repeats what Z repeats
         if abs(q.period - lag) <= max(3, 0.15 * lag) and _iou((f.start, f.end), (q.start, q.end)) > 0.3:
+            return True
+    return False
+
+
+def _explained_by_anti_phase(f: Finding, anti, p: MotifParams) -> bool:
+    """A strong Z* band at T/2 (contrast ≥ ``anti_phase_contrast_deg``) explains
+    the path repetition at T (or 2T) over the same stretch: the alternation is
+    the motif; a faint band (gait) keeps its path repetition beside it."""
+    for a in anti:
+        if a.extra.get("contrast", 0.0) < p.anti_phase_contrast_deg:
+            continue
+        if _overlap(f.extent, a.extent) <= 0.5:
+            continue
+        if any(abs(f.period - k * a.period) <= 0.25 * k * a.period for k in (1, 2)):
             return True
     return False
 
