@@ -114,6 +114,8 @@ class MotifParams:
     anti_phase_max_window_s: float = 9.0    # longest scan window (cycles up to 6 s)
     anti_phase_cycle_deg: float = 16.0      # Z at the cycle T: a natural repeat, not a copy
     anti_phase_contrast_deg: float = 6.0    # Z − Z* at T/2 that makes a band without a clean one
+    anti_phase_natural_band_deg: float = 22.0   # ... and the most Z* may be there (copies of an
+    # asymmetric phrase, P + P, show 25-49° at T/2 by chance)
 
     def __post_init__(self):
         for name, value in asdict(self).items():
@@ -300,11 +302,18 @@ def palindrome_findings(runs, motif: str, limit: float) -> list[Finding]:
 
 
 def symmetric(zs_deg: np.ndarray, moving: np.ndarray, fps: float, p: MotifParams) -> list[Finding]:
-    """Stretches where each moment is its own mirror image, while moving."""
+    """Stretches where each moment is its own mirror image, while moving: runs
+    of ``min_symmetric_s`` with Z*'s diagonal under ``symmetric_deg`` that are
+    mostly motion (a squat rests a moment at the bottom and at the top, and
+    stays one symmetric run; a held symmetric pose alone is stillness)."""
     diag = _smooth(np.diagonal(zs_deg), _frames(p.smooth_s * 2, fps))
     out = []
-    for a, b in _runs((diag < p.symmetric_deg) & moving):
-        if b - a >= _frames(p.min_symmetric_s, fps):
+    for a, b in _runs(diag < p.symmetric_deg):
+        while a < b and not moving[a]:     # a run starts and ends in motion
+            a += 1
+        while b > a and not moving[b - 1]:
+            b -= 1
+        if b - a >= _frames(p.min_symmetric_s, fps) and moving[a:b].mean() > 0.5:
             out.append(Finding("symmetric", a, b,
                                _score(float(np.diagonal(zs_deg)[a:b].mean()), p.symmetric_deg)))
     return out
@@ -383,10 +392,12 @@ def anti_phase(z_deg, zs_deg, fps: float, p: MotifParams) -> list[Finding]:
     has a cycle T (:func:`_first_cycle` under ``anti_phase_cycle_deg``), its Z*
     diagonal is not symmetric, and Z*'s profile at 0.4-0.6 T is either under
     ``anti_phase_band_deg`` and ``anti_phase_margin_deg`` under the Z* diagonal
-    (gait: a faint contrast, a clean band) or at least ``anti_phase_contrast_deg``
-    under both Z's profile there and the Z* diagonal (natural alternating
-    exercises: the mirrored pose returns at T/2, the pose itself does not).
-    Findings carry ``extra["contrast"]``, the mean of Z − Z* at the half cycle."""
+    with Z at T under ``path_deg`` (gait: a copy-close cycle, a clean band), or
+    under ``anti_phase_natural_band_deg`` and at least ``anti_phase_contrast_deg``
+    under Z's profile there (natural alternating exercises: the mirrored pose
+    returns at T/2, the pose itself does not; no copy, so no clean band).
+    Findings carry ``extra["contrast"]`` (median Z − Z* at the half cycle) and
+    ``extra["natural"]`` (most of its windows passed only the second rule)."""
     n = z_deg.shape[0]
     min_lag = _frames(p.min_lag_s, fps)
     hop = max(1, _frames(0.5, fps))
@@ -407,9 +418,10 @@ def anti_phase(z_deg, zs_deg, fps: float, p: MotifParams) -> list[Finding]:
             band, diag, contrast = pb[half], pb[0], pa[half] - pb[half]
             if diag <= p.symmetric_deg or band >= diag - p.anti_phase_margin_deg:
                 continue
-            clean = band < p.anti_phase_band_deg and cycle_is_path(pa[cycle], p)
-            if clean or contrast >= p.anti_phase_contrast_deg:
-                marked.append((s, s + window, cycle, band, diag, contrast, pa[half]))
+            clean = band < p.anti_phase_band_deg and pa[cycle] < p.path_deg
+            natural = band < p.anti_phase_natural_band_deg and contrast >= p.anti_phase_contrast_deg
+            if clean or natural:
+                marked.append((s, s + window, cycle, band, diag, contrast, pa[half], not clean))
     out = []
     for group in _merge_windows(sorted(marked)):
         a, b = group[0][0], max(g[1] for g in group)
@@ -422,13 +434,9 @@ def anti_phase(z_deg, zs_deg, fps: float, p: MotifParams) -> list[Finding]:
         # contrast that makes it anti-phase and not symmetric)
         score = 0.5 * _score(band, max(p.anti_phase_band_deg, z_half)) + 0.5 * _score(band, diag)
         out.append(Finding("anti_phase", a, b, score, None, None, period,
-                           extra={"contrast": float(np.median([g[5] for g in group]))}))
+                           extra={"contrast": float(np.median([g[5] for g in group])),
+                                  "natural": bool(np.mean([g[7] for g in group]) > 0.5)}))
     return out
-
-
-def cycle_is_path(angle_at_cycle: float, p: MotifParams) -> bool:
-    """A cycle close enough to a copy to count as gait (the planted walks)."""
-    return angle_at_cycle < p.path_deg
 
 
 def _anti_phase_windows(n: int, fps: float, p: MotifParams) -> list[int]:
@@ -585,11 +593,12 @@ def _explained_reflection(f: Finding, paths, anti) -> bool:
 
 
 def _explained_by_anti_phase(f: Finding, anti, p: MotifParams) -> bool:
-    """A strong Z* band at T/2 (contrast ≥ ``anti_phase_contrast_deg``) explains
-    the path repetition at T (or 2T) over the same stretch: the alternation is
-    the motif; a faint band (gait) keeps its path repetition beside it."""
+    """A natural anti-phase (its Z* band at T/2 far under Z there, its cycle no
+    copy) explains the path repetition at T (or 2T) over the same stretch: the
+    alternation is the motif. Gait, whose cycle is copy-close, keeps its path
+    repetition beside it."""
     for a in anti:
-        if a.extra.get("contrast", 0.0) < p.anti_phase_contrast_deg:
+        if not a.extra.get("natural"):
             continue
         if _overlap(f.extent, a.extent) <= 0.5:
             continue
