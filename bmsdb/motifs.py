@@ -440,11 +440,13 @@ def anti_phase(z_deg, zs_deg, fps: float, p: MotifParams) -> list[Finding]:
 
 
 def _anti_phase_windows(n: int, fps: float, p: MotifParams) -> list[int]:
-    """Window lengths (frames) of the anti-phase scan: the base window and its
-    multiples up to the longest, none longer than the clip; [] if too short."""
+    """Window lengths (frames) of the anti-phase scan: the base window, then in
+    steps of half of it up to the longest (so some window of a bout's own length
+    fits inside it), none longer than the clip; [] if too short."""
     base = _frames(p.anti_phase_window_s, fps)
+    step = max(1, base // 2)
     longest = max(base, _frames(p.anti_phase_max_window_s, fps))
-    sizes = sorted({min(n, k * base) for k in range(1, longest // base + 1)})
+    sizes = sorted({min(n, w) for w in range(base, longest + 1, step)})
     return [w for w in sizes if w >= 3 * _frames(p.min_lag_s, fps)]
 
 
