@@ -30,13 +30,17 @@ The vocabulary (DESIGN.md §4) and how each is found:
 ``reflected_path_repetition``
     a run along an off-diagonal of Z* under ``reflected_path_deg``.
 ``anti_phase``
-    windows of ``anti_phase_window_s`` whose Z lag profile has a cycle T (under
-    ``path_deg``) and whose Z* lag profile has its minimum at 0.4–0.6 T, under
-    ``reflected_path_deg`` and below the window's own Z* diagonal (asymmetric
-    states repeated on the other side); period = T.
+    windows of ``anti_phase_window_s`` up to ``anti_phase_max_window_s`` whose Z
+    lag profile has a cycle T (under ``anti_phase_cycle_deg``) and whose Z* lag
+    profile has its minimum at 0.4–0.6 T below the window's own Z* diagonal
+    (asymmetric states repeated on the other side), either clean (gait: under
+    ``anti_phase_band_deg`` with Z at T under ``path_deg``) or natural (knee
+    raises, twists, one-hand toe touches: under ``anti_phase_natural_band_deg``
+    and ``anti_phase_contrast_deg`` under Z there); period = T.
 
 Where one motif explains another, only the explanation is reported: reflected
-paths at half-integer multiples of an anti-phase cycle, Z* paths that are also Z
+paths at half-integer multiples of an anti-phase cycle, path repetitions at the
+cycle of a natural anti-phase, Z* paths that are also Z
 paths (symmetric motion makes Z* copy Z), and palindromes centred inside
 periodic motion (an oscillation is time-symmetric about each turning point).
 """
