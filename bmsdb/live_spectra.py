@@ -444,7 +444,7 @@ class LiveMotifs:
         p = self.p
         lags = int((n - s) / 1.5)
         pa, pb = self._profiles(s, n, lags)
-        cycle = _first_cycle(pa, self.min_lag, p.path_deg)
+        cycle = _first_cycle(pa, self.min_lag, p.path_deg, rise=p.path_deg / 2)
         if cycle is None:
             return None
         lo, hi = int(np.floor(0.4 * cycle)), int(np.ceil(0.6 * cycle))
