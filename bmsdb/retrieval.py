@@ -23,22 +23,26 @@ from .store.motif_rows import labels_of, labels_of_motif, segments_of
 def phrase_query(archive, clip: str, start: int, end: int, *, reflected=False, reversed=False,
                  tempo=DEFAULT_TEMPO, top: int = 10, exact: bool | None = None,
                  max_deg: float | None = DEFAULT_MAX_DEG, fps: float | None = None,
-                 variant: str = DEFAULT_VARIANT, spacing: float | None = NATURAL_SPACING
-                 ) -> list[Hit]:
+                 variant: str = DEFAULT_VARIANT, spacing: float | None = NATURAL_SPACING,
+                 index=None, states=None) -> list[Hit]:
     """The ``top`` best hits for frames [start, end) of a clip (an archive name or
     a motion file), whatever their distance unless ``max_deg`` filters them; each
     with its distance and a confidence. ``tempo`` (low, high): repeats danced
     that much faster or slower, (1, 1) for the same tempo only; ``variant`` and
     ``spacing``: see :mod:`bmsdb.query`. ``exact`` None: exact for flat indexes,
     approximate for IVF ones. Poses compare on the footing every rig shares
-    (:mod:`bmsdb.poses`), so a phrase of one rig finds its place on another."""
-    index = archive.open_pose_index()
+    (:mod:`bmsdb.poses`), so a phrase of one rig finds its place on another.
+    ``index``: the archive's pose index already open (a server keeps one), else
+    opened here; ``states``: (direction states, fps) of the archive clip, already
+    computed."""
+    index = archive.open_pose_index() if index is None else index
     with archive.catalogue.session() as session:
         row = archive.catalogue.clip_by_name(session, clip)
         own = None if row is None else row.id
-    source = archive.load_clip(clip) if own is not None else load_clip(clip, fps=fps)
-    states = direction_states(source)
-    phrase = make_phrase(states, source.fps, start, end, index.twins, reflected=reflected,
+    if states is None or own is None:
+        source = archive.load_clip(clip) if own is not None else load_clip(clip, fps=fps)
+        states = (direction_states(source), source.fps)
+    phrase = make_phrase(states[0], states[1], start, end, index.twins, reflected=reflected,
                          reversed=reversed, tempo=tempo, max_deg=max_deg, top=top, own_clip=own,
                          variant=variant, spacing=spacing)
     return search_phrase(phrase, index, exact=index.factory == "Flat" if exact is None else exact)

@@ -51,8 +51,9 @@ def make_archive(store: Path) -> dict[str, int]:
 @contextmanager
 def serve(store: Path, warm_timeout: float = 120.0):
     """``bmsdb serve`` as a subprocess on a free loopback port (a process group
-    of its own); yields (host, port) once its warm pass is done, so the load
-    meets the caches a running server has."""
+    of its own); yields (host, port, log) once it has loaded its kernels and pose
+    index (it reads no clip at start: the load meets a server making pictures and
+    analyses on demand)."""
     port = free_port()
     process = subprocess.Popen(
         [sys.executable, "-c", "import sys; from bmsdb_cli.main import main; sys.exit(main())",
@@ -66,10 +67,10 @@ def serve(store: Path, warm_timeout: float = 120.0):
         deadline = time.monotonic() + warm_timeout
         while True:
             assert process.poll() is None, "".join(log)
-            assert time.monotonic() < deadline, "the server did not start and warm up"
+            assert time.monotonic() < deadline, "the server did not start"
             try:
                 status, _, body = request("127.0.0.1", port, "/api/status")
-                if status == 200 and json.loads(body)["warm"]["state"] == "done":
+                if status == 200 and json.loads(body)["warm"]["prepared"]:
                     break
             except OSError:
                 pass

@@ -13,6 +13,7 @@ import shutil
 import subprocess
 import sys
 import time
+import urllib.parse
 import urllib.request
 from pathlib import Path
 
@@ -234,29 +235,73 @@ def test_motifs_from_the_catalogue(client, archive):
     assert_refused(client, "/api/clips/nope/motifs", 404)
 
 
-def test_motifs_analysed_when_the_catalogue_has_none(store, monkeypatch):
-    """An archive whose catalogue holds no motifs (ingested before ingest stored
-    them): the server analyses each clip once, in the warm pass or when asked."""
-    import bmsdb.web.service as service_module
-    monkeypatch.setattr(service_module, "motif_query", lambda archive, motif: [])
-    monkeypatch.setattr(service_module, "clip_motifs", lambda archive, name: {
-        "clip": name, "segments": [], "motifs": []})
-    with Archive.open(store) as archive:
+def _without_stored_motifs(store: Path, to: Path) -> Path:
+    """A copy of the archive whose catalogue holds no motifs (as one ingested
+    before ingest stored them)."""
+    from sqlalchemy import delete
+
+    from bmsdb.store.models import MotifLabel, Segment
+    shutil.copytree(store, to)
+    with Archive.open(to) as archive:
+        with archive.catalogue.session() as s:
+            s.execute(delete(MotifLabel))
+            s.execute(delete(Segment))
+            s.commit()
+    return to
+
+
+def test_motifs_analysed_when_the_catalogue_has_none(store, tmp_path):
+    """The server analyses a clip once when its page asks, or in the opt-in warm
+    pass; the listing shows what is known meanwhile, never reading clip files."""
+    bare = _without_stored_motifs(store, tmp_path / "bare")
+    with Archive.open(bare) as archive:
         service = BrowserService(archive)
         with TestClient(create_app(service, warm=False, close_archive=False)) as c:
             listing = get_json(c, "/api/clips")
-            assert listing["pending"] == 4 and all(x["motifs"] is None for x in listing["clips"])
+            assert listing["unanalysed"] == 4 and listing["pending"] == 0
+            assert all(x["motifs"] is None and not x["motifs_pending"] for x in listing["clips"])
             assert get_json(c, "/api/clips?motif=stillness")["clips"] == []
             data = get_json(c, "/api/clips/09_06/motifs")
             expected = analyse_clip(archive.load_clip("09_06")).to_dict()
             assert data["source"] == "analysis"
             assert data["segments"] == expected["segments"] and data["motifs"] == expected["motifs"]
             listing = get_json(c, "/api/clips")
-            assert listing["pending"] == 3
+            assert listing["unanalysed"] == 3
             run = next(x for x in listing["clips"] if x["name"] == "09_06")
             assert {m["motif"] for m in run["motifs"]} == {m["motif"] for m in expected["motifs"]}
             service.warm()
-            assert get_json(c, "/api/clips")["pending"] == 0 and len(service.analyses) == 4
+            assert get_json(c, "/api/clips")["unanalysed"] == 0 and len(service.analyses) == 4
+
+
+# ---- paging: the catalogue filters, counts and pages ------------------------------------
+def test_clip_pages_cover_the_listing_once_in_name_order(client):
+    whole = [c["name"] for c in get_json(client, "/api/clips")["clips"]]
+    first = get_json(client, "/api/clips?limit=3")
+    assert [c["name"] for c in first["clips"]] == whole[:3]
+    assert first["count"] == 4 and first["next_offset"] == 3 and first["limit"] == 3
+    rest = get_json(client, "/api/clips?limit=3&offset=3")
+    assert [c["name"] for c in rest["clips"]] == whole[3:] and rest["next_offset"] is None
+    after = get_json(client, f"/api/clips?limit=2&after={whole[1]}")
+    assert [c["name"] for c in after["clips"]] == whole[2:4]
+    # a filtered page counts what passes the filter, not the page
+    walk = get_json(client, "/api/clips?limit=1&q=_")
+    assert len(walk["clips"]) == 1 and walk["count"] == 4 and walk["total"] == 4
+    for bad in ("limit=0", "limit=100000", "offset=-1", "limit=x"):
+        assert_refused(client, f"/api/clips?{bad}", 400)
+
+
+def test_listing_filters_agree_with_a_scan_in_python(archive, client):
+    """The SQL filters against the obvious loop over every row."""
+    rows = archive.list_clips()
+    for needle in ("walk", "DANCE", "0", "_", "%", "sal"):
+        expected = sorted(r["name"] for r in rows
+                          if needle.lower() in r["name"].lower()
+                          or any(needle.lower() in str(v).lower() for v in r["metadata"].values()))
+        got = [c["name"] for c in get_json(client, f"/api/clips?q={urllib.parse.quote(needle)}")["clips"]]
+        assert got == expected, needle
+    for motif in MOTIFS:
+        expected = sorted({c["clip"] for c in clips_with_motif(archive, motif)})
+        assert [c["name"] for c in get_json(client, f"/api/clips?motif={motif}")["clips"]] == expected
 
 
 # ---- queries -----------------------------------------------------------------------------
@@ -385,7 +430,8 @@ def test_warm_pass_fills_the_caches_and_they_are_reused(store):
         service = BrowserService(archive)
         service.warm()
         state = service.status()
-        assert state["warm"] == {"state": "done", "done": 8, "total": 8}
+        assert {k: state["warm"][k] for k in ("state", "done", "total")} == \
+            {"state": "done", "done": 8, "total": 8}
         assert state["cache"]["clips"] == 4
         first = service.spectrum("60_10", "triangle")
         assert service.spectrum("60_10", "triangle") is first          # served from memory
@@ -423,6 +469,89 @@ def test_app_over_an_open_service_in_many_threads(store):
             with ThreadPoolExecutor(8) as pool:
                 codes = list(pool.map(lambda u: c.get(u).status_code, urls))
         assert codes == [200] * len(urls)
+
+
+def test_the_pose_index_is_opened_once_and_again_when_it_changes(store, tmp_path):
+    copy = tmp_path / "copy"
+    shutil.copytree(store, copy)
+    with Archive.open(copy) as archive:
+        service = BrowserService(archive)
+        first = [service.phrase("07_01", 40, 100)["hits"] for _ in range(3)]
+        assert service.pose_index.openings == 1 and first[0] == first[1] == first[2]
+        expected = [h.to_dict() for h in phrase_query(archive, "07_01", 40, 100)]
+        assert [{k: h[k] for k in expected[0]} for h in first[0]] == expected
+        archive.rebuild_index()                       # new index files: opened anew
+        assert service.phrase("07_01", 40, 100)["hits"] == first[0]
+        assert service.pose_index.openings == 2
+        archive.remove("60_10")                       # the catalogue changed: the index follows
+        hits = service.phrase("07_01", 40, 100)["hits"]
+        assert "60_10" not in {h["clip"] for h in hits} and service.pose_index.openings == 3
+        service.close()
+
+
+def test_a_full_heavy_queue_answers_503_with_retry_after(store):
+    import threading
+
+    from bmsdb.web.service import HeavyPool, ServerBusy
+    release = threading.Event()
+    pool = HeavyPool(workers=1, queue_limit=1, timeout=0.5)
+    with Archive.open(store) as archive:
+        service = BrowserService(archive, pool=pool)
+        with TestClient(create_app(service, close_archive=False)) as c:
+            def busy_worker():   # its caller gives up after the timeout; the job runs on
+                try:
+                    pool.run(release.wait)
+                except ServerBusy:
+                    pass
+
+            blocker = threading.Thread(target=busy_worker, daemon=True)
+            blocker.start()                                   # the one worker, busy
+            while pool.stats["in_flight"] < 1:
+                time.sleep(0.01)
+            outcome = []
+
+            def queued():        # waits behind the busy worker until its timeout
+                try:
+                    outcome.append(pool.run(lambda: 1))
+                except ServerBusy as exc:
+                    outcome.append(exc)
+
+            waiting = threading.Thread(target=queued, daemon=True)
+            waiting.start()                                   # the one queue place, taken
+            while pool.stats["in_flight"] < 2:
+                time.sleep(0.01)
+            r = c.get("/api/query/phrase?clip=07_01&start=40&end=100")
+            assert r.status_code == 503 and r.headers["retry-after"] == "1"
+            assert r.json()["error"] == "ServerBusy" and "busy" in r.json()["message"]
+            # light requests are not behind the heavy ones
+            assert c.get("/api/clips/07_01/distance?i=1&j=2").status_code == 200
+            waiting.join(5)                                   # it timed out: answered 503
+            assert isinstance(outcome[0], ServerBusy) and "longer than" in outcome[0].message
+            assert pool.stats["timed_out"] >= 1 and pool.stats["refused"] >= 1
+            release.set()
+            blocker.join(5)
+            assert c.get("/api/query/phrase?clip=07_01&start=40&end=100").status_code == 200
+
+
+def test_the_server_starts_without_reading_clip_files(store, monkeypatch):
+    """No warm-up: start-up and the archive page open no clip file; a clip page
+    opens only its own."""
+    from bmsdb.store import hdf5
+    opened = []
+    original = hdf5.ClipFile.__init__
+
+    def counting(self, path, *args, **kwargs):
+        opened.append(Path(path).stem)
+        return original(self, path, *args, **kwargs)
+
+    monkeypatch.setattr(hdf5.ClipFile, "__init__", counting)
+    with TestClient(open_app(store)) as c:
+        get_json(c, "/api/status")
+        get_json(c, "/api/clips")
+        get_json(c, "/api/clips?motif=anti_phase&q=walk&limit=2")
+        assert opened == []
+        assert c.get("/api/clips/09_06/spectrum.png").status_code == 200
+        assert set(opened) == {"09_06"}
 
 
 # ---- the command -----------------------------------------------------------------------

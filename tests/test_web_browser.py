@@ -31,7 +31,7 @@ def site(tmp_path_factory):
     with Archive.init(store) as archive:
         assert archive.ingest([FIXTURES], meta=FIXTURES / "cmu-mocap-index.tsv").ok
         archive.rebuild_index()
-    with background_server(open_app(store, warm=True)) as url:
+    with background_server(open_app(store)) as url:
         yield url
 
 
@@ -219,3 +219,80 @@ def test_unknown_clip_page_says_so(browser, site):
     browser.get(site + "/clip/no_such_clip")
     wait_for(browser, "!document.getElementById('error').hidden", what="error message")
     assert "no clip named" in browser.find_element(By.ID, "error").text
+
+
+# ---- an archive of a few hundred generated clips --------------------------------------
+GENERATED = 200
+
+
+@pytest.fixture(scope="module")
+def big_site(tmp_path_factory):
+    """Clips made from the real fixture clips (slices, mirrored, re-timed,
+    composed), ingested here; the server counts the clip files it opens."""
+    from bmsdb.store import hdf5
+    from bmsdb.web.testing import generated_clips
+    folder = tmp_path_factory.mktemp("generated")
+    names = generated_clips(FIXTURES, folder / "in", GENERATED)
+    store = folder / "archive"
+    with Archive.init(store) as archive:
+        report = archive.ingest([folder / "in"], meta=folder / "in" / "sheet.tsv", workers=2)
+        assert report.ok, report.to_dict()["failed"][:3]
+    opened: list[str] = []
+    original = hdf5.ClipFile.__init__
+
+    def counting(self, path, *args, **kwargs):
+        opened.append(Path(path).stem)
+        return original(self, path, *args, **kwargs)
+
+    hdf5.ClipFile.__init__ = counting
+    try:
+        with background_server(open_app(store)) as url:
+            yield url, names, opened
+    finally:
+        hdf5.ClipFile.__init__ = original
+
+
+def test_a_few_hundred_clips_page_filter_and_open(browser, big_site):
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import Select
+    url, names, opened = big_site
+    assert opened == [], "the server read clip files before any clip page was asked for"
+    browser.get_log("browser")   # what earlier tests left in the console
+    started = time.perf_counter()
+    browser.get(url + "/")
+    wait_for(browser, "document.body.dataset.ready === '1'", what="first page")
+    first_screen = time.perf_counter() - started
+    rows = lambda: browser.find_elements(By.CSS_SELECTOR, "#clips tbody tr")  # noqa: E731
+    assert len(rows()) == 100 and rows()[0].get_attribute("data-clip") == sorted(names)[0]
+    assert f"of {GENERATED} clips" in browser.find_element(By.ID, "status").text
+    # scrolling to the end of the list brings the next pages, in order, each once
+    for shown in (200,):
+        browser.execute_script("document.getElementById('list-end').scrollIntoView()")
+        wait_for(browser, f"document.querySelectorAll('#clips tbody tr').length === {shown}",
+                 what=f"{shown} rows")
+    assert [r.get_attribute("data-clip") for r in rows()] == sorted(names)
+    # filters answered by the server: the counts are the catalogue's
+    browser.find_element(By.ID, "q").send_keys("salsa composed")
+    wait_for(browser, "document.getElementById('status').textContent.startsWith('0 of')"
+                      " || document.querySelectorAll('#clips tbody tr').length < 100", what="search")
+    browser.find_element(By.ID, "clear").click()
+    Select(browser.find_element(By.ID, "meta-key")).select_by_value("kind")
+    Select(browser.find_element(By.ID, "meta-value")).select_by_value("mirrored")
+    wait_for(browser, "[...document.querySelectorAll('#clips tbody tr')].length > 0 && "
+                      "[...document.querySelectorAll('#clips tbody tr td:nth-child(2)')]"
+                      ".every(td => td.textContent.includes('mirrored'))", what="metadata filter")
+    mirrored = len(rows())
+    status = browser.find_element(By.ID, "status").text
+    assert status.startswith(f"{mirrored} of {GENERATED} clips"), status
+    Select(browser.find_element(By.ID, "motif")).select_by_value("stillness")
+    wait_for(browser, "[...document.querySelectorAll('#clips tbody tr')]"
+                      ".every(r => r.textContent.includes('stillness'))", what="motif and metadata")
+    assert len(rows()) <= mirrored
+    assert opened == [], "the archive page read clip files"
+    # a clip page: its pictures made on demand, from its own file only
+    target = rows()[0].get_attribute("data-clip") if rows() else names[0]
+    browser.get(f"{url}/clip/{target}")
+    wait_for(browser, "document.body.dataset.ready === '1'", what="clip page")
+    assert set(opened) == {target}
+    no_console_errors(browser)
+    print(f"\n{GENERATED} generated clips: first screen {first_screen * 1000:.0f} ms")

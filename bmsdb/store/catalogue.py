@@ -11,23 +11,26 @@ import importlib.util
 import os
 import re
 from contextlib import contextmanager
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from typing import Iterator
 from urllib.parse import quote
 
-from sqlalchemy import create_engine, event, false, func, select
+from sqlalchemy import create_engine, event, exists, false, func, or_, select, true as true_
 from sqlalchemy.engine import Engine, make_url
 from sqlalchemy.exc import ArgumentError, NoSuchModuleError, OperationalError, SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
 from ..errors import NotFoundError, ParameterError, StoreError
-from .models import ArchiveInfo, Clip, Skeleton, Subject
+from .models import ArchiveInfo, Clip, MotifLabel, Segment, Skeleton, Subject
 
 #: Seconds a connection waits for another writer before giving up (SQLite).
 BUSY_TIMEOUT_S = 60
 
 #: Conditions one listing takes (SQLite's expression depth is 1000).
 MAX_WHERE = 100
+#: Rows one page of a listing may hold.
+MAX_PAGE = 1000
 #: ``--where`` keys that are catalogue columns; any other key is a metadata key.
 WHERE_COLUMNS = {
     "id": (Clip.id, int), "name": (Clip.name, str), "clip": (Clip.name, str),
@@ -173,6 +176,18 @@ class Catalogue:
             raise NotFoundError(f"no clip named {name!r} in the archive", clip=name)
         return clip
 
+    def clip_facts(self, name: str):
+        """(id, name, content sha256, fps, frames) of a clip, without its joined
+        rows (what a server asks on every request); NotFoundError if none."""
+        found = None
+        if "\x00" not in name:
+            with self.session() as s:
+                found = s.execute(select(Clip.id, Clip.name, Clip.content_sha256, Clip.fps, Clip.frames)
+                                  .where(Clip.name == name)).one_or_none()
+        if found is None:
+            raise NotFoundError(f"no clip named {name!r} in the archive", clip=name)
+        return found
+
     def known_contents(self) -> dict[str, str]:
         """{content sha256: clip name} of every clip."""
         with self.session() as s:
@@ -251,6 +266,97 @@ class Catalogue:
             raise ParameterError("--where needs KEY=VALUE with a non-empty KEY")
         return Clip.extra[key].as_string() == value
 
+    # ---- pages of a listing (the browser's archive page) ---------------------------
+    def page_clips(self, where: list[tuple[str, str]] | None = None, *, text: str | None = None,
+                   motif: str | None = None, limit: int = 100, offset: int = 0,
+                   after: str | None = None) -> "ClipPage":
+        """One page of the clips that pass every filter, in name order, and how many
+        pass: ``where`` as :meth:`list_clips`; ``text`` a case-insensitive search of
+        names and metadata values (plain text: ``%`` and ``_`` are no wildcards);
+        ``motif`` clips with a stored label of that motif. Paging by ``offset`` or,
+        cheaper deep into a long list, by ``after`` (the last name of the page before)."""
+        if not 1 <= limit <= MAX_PAGE:
+            raise ParameterError(f"limit must be between 1 and {MAX_PAGE}, got {limit}")
+        if offset < 0:
+            raise ParameterError(f"offset must be at least 0, got {offset}")
+        if len(where or ()) > MAX_WHERE:
+            raise ParameterError(f"at most {MAX_WHERE} --where conditions, got {len(where)}")
+        conditions = [self._condition(key, value) for key, value in where or []]
+        if text:
+            conditions.append(self._text_condition(text))
+        if motif:
+            conditions.append(exists().where(MotifLabel.clip_id == Clip.id, MotifLabel.motif == motif,
+                                             MotifLabel.score >= 0.0))
+        ids = select(Clip.id).outerjoin(Clip.subject).join(Clip.skeleton).where(*conditions)
+        query = select(Clip).where(Clip.id.in_(ids)).order_by(Clip.name)
+        if after is not None:
+            query = query.where(Clip.name > after)
+        with self.session() as s:
+            count = s.scalar(select(func.count()).select_from(ids.subquery())) or 0
+            rows = list(s.scalars(query.limit(limit).offset(offset)).unique())
+            total = s.scalar(select(func.count()).select_from(Clip)) or 0
+        return ClipPage(rows, count, total)
+
+    def _text_condition(self, text: str):
+        """Name or some metadata value holds ``text``, any case (ASCII case on SQLite)."""
+        if "\x00" in text:
+            return false()
+        pattern = f"%{_escape_like(text.lower())}%"
+        named = func.lower(Clip.name).like(pattern, escape="\\")
+        dialect = self.engine.dialect.name
+        if dialect == "sqlite":
+            values = func.json_each(Clip.extra).table_valued("value").alias("meta_values")
+        elif dialect == "postgresql":
+            values = func.jsonb_each_text(Clip.extra).table_valued("key", "value").alias("meta_values")
+        else:
+            return named
+        inside = exists().select_from(values).where(
+            func.lower(values.c.value).like(pattern, escape="\\"))
+        return or_(named, inside)
+
+    def motif_summaries(self, clip_ids) -> dict[int, list[tuple[str, int, float]]]:
+        """Per clip: (motif, how many labels, best score) of its stored labels."""
+        if not clip_ids:
+            return {}
+        query = (select(MotifLabel.clip_id, MotifLabel.motif, func.count(), func.max(MotifLabel.score))
+                 .where(MotifLabel.clip_id.in_(list(clip_ids)), MotifLabel.score >= 0.0)
+                 .group_by(MotifLabel.clip_id, MotifLabel.motif))
+        out: dict[int, list] = {}
+        with self.session() as s:
+            for clip_id, motif, count, best in s.execute(query):
+                out.setdefault(clip_id, []).append((motif, int(count), float(best)))
+        return out
+
+    def segmented(self, clip_ids=None) -> set[int]:
+        """Of these clips (or all), those with stored segments: analysed at ingest."""
+        query = select(Segment.clip_id).distinct()
+        if clip_ids is not None:
+            query = query.where(Segment.clip_id.in_(list(clip_ids)))
+        with self.session() as s:
+            return set(s.scalars(query))
+
+    def metadata_values(self, per_key: int = 60) -> dict[str, list[str]]:
+        """Every metadata key with (up to ``per_key`` of) its values, sorted."""
+        dialect = self.engine.dialect.name
+        with self.session() as s:
+            if dialect in ("sqlite", "postgresql"):
+                each = func.json_each if dialect == "sqlite" else func.jsonb_each_text
+                pairs = each(Clip.extra).table_valued("key", "value").alias("meta_pairs")
+                found = s.execute(select(pairs.c.key, pairs.c.value).select_from(Clip).join(
+                    pairs, true_()).distinct())
+            else:
+                found = ((k, v) for extra in s.scalars(select(Clip.extra)) for k, v in (extra or {}).items())
+            keys: dict[str, set] = {}
+            for key, value in found:
+                keys.setdefault(str(key), set()).add(str(value))
+        return {k: sorted(v)[:per_key] for k, v in sorted(keys.items())}
+
+    def stamp(self) -> tuple[int, int]:
+        """(clips, highest id): changes whenever a clip comes or goes (ids are never reused)."""
+        with self.session() as s:
+            count, top = s.execute(select(func.count(), func.max(Clip.id)).select_from(Clip)).one()
+        return int(count or 0), int(top or 0)
+
     def count_clips(self) -> int:
         with self.session() as s:
             return s.scalar(select(func.count()).select_from(Clip)) or 0
@@ -259,6 +365,20 @@ class Catalogue:
         """A hash of every clip's id and payload: what an index was built from."""
         with self.session() as s:
             return checksum_of(s.execute(select(Clip.id, Clip.payload_sha256).order_by(Clip.id)))
+
+
+@dataclass
+class ClipPage:
+    """One page of a filtered listing: its rows, how many clips pass the filters,
+    and how many the catalogue holds."""
+
+    rows: list
+    count: int
+    total: int
+
+
+def _escape_like(text: str) -> str:
+    return text.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_")
 
 
 def checksum_of(clips) -> str:
@@ -288,5 +408,5 @@ def database_error(exc: SQLAlchemyError) -> StoreError:
     return StoreError(f"catalogue database error: {orig or exc}")
 
 
-__all__ = ["Catalogue", "checksum_of", "make_engine", "enable_wal", "describe_url", "WHERE_COLUMNS",
+__all__ = ["Catalogue", "ClipPage", "MAX_PAGE", "checksum_of", "make_engine", "enable_wal", "describe_url", "WHERE_COLUMNS",
            "database_error", "subject_of"]

@@ -21,7 +21,7 @@ def allowed_hosts_for(host: str) -> list[str] | None:
     return list(_LOOPBACK) if host in _LOOPBACK or host.startswith("127.") else None
 
 
-def open_app(store, *, warm: bool = True, cache_bytes: int = DEFAULT_CACHE_BYTES,
+def open_app(store, *, warm: bool = False, cache_bytes: int = DEFAULT_CACHE_BYTES,
              allowed_hosts: list[str] | None = None):
     """The web application over the archive at ``store`` (opened read-only in
     use: no request writes). The archive closes when the app shuts down."""
@@ -46,7 +46,7 @@ def run_app(app, *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT,
     uvicorn.run(app, host=host, port=port, log_level=log_level, access_log=True)
 
 
-def serve(store, *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, warm: bool = True,
+def serve(store, *, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, warm: bool = False,
           cache_bytes: int = DEFAULT_CACHE_BYTES, log_level: str = "info") -> None:
     """Open the archive and serve it until interrupted."""
     app = open_app(store, warm=warm, cache_bytes=cache_bytes,

@@ -25,7 +25,7 @@ from starlette.staticfiles import StaticFiles
 
 from ..errors import BmsdbError, NotFoundError, ParameterError, ParseError, SkeletonError, StoreError
 from ..query import parse_tempo
-from .service import MAX_JSON_POSES, BrowserService
+from .service import DEFAULT_PAGE, MAX_JSON_POSES, BrowserService, ServerBusy
 
 log = logging.getLogger("bmsdb.web")
 STATIC = Path(__file__).resolve().parent / "static"
@@ -108,7 +108,7 @@ def _status_of(exc: BmsdbError) -> int:
         return 404
     if isinstance(exc, (ParameterError, ParseError, SkeletonError)):
         return 400
-    if isinstance(exc, StoreError):  # no index yet, a damaged file: the archive can't serve it now
+    if isinstance(exc, (StoreError, ServerBusy)):  # no index yet, a damaged file, too busy: not now
         return 503
     return 400
 
@@ -118,7 +118,10 @@ def _error(status: int, error: str, message: str) -> JSONResponse:
 
 
 async def _on_bmsdb_error(request: Request, exc: BmsdbError) -> JSONResponse:
-    return _error(_status_of(exc), type(exc).__name__, str(exc))
+    response = _error(_status_of(exc), type(exc).__name__, str(exc))
+    if isinstance(exc, ServerBusy):
+        response.headers["Retry-After"] = str(exc.retry_after)
+    return response
 
 
 async def _on_http_error(request: Request, exc: HTTPException) -> JSONResponse:
@@ -133,11 +136,12 @@ async def _on_crash(request: Request, exc: Exception) -> JSONResponse:
 
 
 # ---- the app ----------------------------------------------------------------------------
-def create_app(service: BrowserService, *, warm: bool = True,
+def create_app(service: BrowserService, *, warm: bool = False,
                allowed_hosts: list[str] | None = None, close_archive: bool = True,
                live=None) -> Starlette:
     """The Starlette app over a service. ``warm``: fill the caches in a background
-    thread from start-up; ``allowed_hosts``: Host headers to answer (a guard
+    thread from start-up (reads every clip; off by default, everything is made
+    when first asked for); ``allowed_hosts``: Host headers to answer (a guard
     against DNS rebinding when bound to loopback; None answers any); ``live``: a
     :class:`~bmsdb.web.live.LiveHub` whose page is then served at /live."""
 
@@ -147,8 +151,10 @@ def create_app(service: BrowserService, *, warm: bool = True,
         return endpoint
 
     def clips(request: Request):
-        return JSONResponse(service.list_clips(motif=_text(request, "motif"), q=_text(request, "q"),
-                                               where=_where(request)))
+        return JSONResponse(service.list_clips(
+            motif=_text(request, "motif"), q=_text(request, "q"), where=_where(request),
+            limit=_int(request, "limit", DEFAULT_PAGE), offset=_int(request, "offset", 0),
+            after=_text(request, "after")))
 
     def clip(request: Request):
         return JSONResponse(service.describe(_name(request)))
@@ -246,17 +252,20 @@ def create_app(service: BrowserService, *, warm: bool = True,
     @asynccontextmanager
     async def lifespan(app):
         stop = threading.Event()
-        worker = None
-        if warm:
-            worker = threading.Thread(target=service.warm, args=(stop,), name="bmsdb-warm",
-                                      daemon=True)
-            worker.start()
+
+        def background():
+            service.prepare()
+            if warm:
+                service.warm(stop)
+
+        worker = threading.Thread(target=background, name="bmsdb-prepare", daemon=True)
+        worker.start()
         try:
             yield
         finally:
             stop.set()
-            if worker is not None:
-                worker.join(timeout=30)
+            worker.join(timeout=30)
+            service.close()
             if close_archive:
                 service.archive.close()
 

@@ -1,7 +1,10 @@
 """What the browser shows, made from the archive by library functions and kept in
 memory: the service behind the JSON API. Nothing here knows HTTP.
 
-Caching (all in memory, nothing is written to the archive — the server is read-only):
+Nothing is computed at start-up: the archive page is pages of the catalogue
+(SQL does the filtering, counting and paging), and a clip's pictures, poses and
+motif analysis are made when first asked for, then cached (all in memory,
+nothing is written to the archive — the server is read-only):
 
 * per clip, a :class:`ClipView`: bone end positions (float32), the states Ψ and
   Ψ* of the paper's joints, the block means of Z and Z* once asked for, and PNGs
@@ -12,37 +15,58 @@ Caching (all in memory, nothing is written to the archive — the server is read
 * cross-spectrum pictures of two clips, in a smaller budget of their own.
 * motif analyses made here when the catalogue holds none for a clip
   (:func:`bmsdb.motifs.analyse_clip`), in a third.
+* the pose index, opened once and kept while the index files and the catalogue
+  stay as they were (it is read-only between ingests): :class:`PoseIndexHolder`.
 
-A :meth:`BrowserService.warm` pass (the server runs it in a background thread at
-start) fills the pictures and positions of every clip while the budget lasts,
-then the missing motif analyses, one step at a time; a request from the page
-waits at most for the step under way (:class:`ComputeGate`).
+Heavy work (phrase queries, spectra, cross-spectra, analyses) runs on a few
+threads of a :class:`HeavyPool` (numpy, faiss and the numba kernels release the
+GIL, so queries run side by side); past its queue limit, or when a job waits
+longer than its timeout, a request is refused with :class:`ServerBusy` (the app
+answers 503 with Retry-After) instead of piling up. Light requests (hovers,
+poses, pages) never wait for heavy ones.
+
+An optional :meth:`BrowserService.warm` pass (``serve --warm``) fills the
+pictures of every clip while the budget lasts, then the missing motif analyses.
 """
 from __future__ import annotations
 
 import io
 import json
 import logging
+import os
 import threading
 from collections import OrderedDict
-from contextlib import contextmanager
+from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
 from dataclasses import dataclass, field
 
 import numpy as np
 from PIL.PngImagePlugin import PngInfo
 
+from ..archive import _clip_dict as clip_record
 from ..errors import BmsdbError, NotFoundError, ParameterError
 from ..kinematics import mirror_states
 from ..motifs import MOTIF_TABLE, MOTIFS, analyse_clip
+from ..poses import direction_states
 from ..picture import MAX_SIDE, ContrastMap, block_for, render_spectra, states_picture
-from ..retrieval import clip_motifs, motif_query, phrase_query
+from ..retrieval import clip_motifs, phrase_query
 from ..spectra import block_mean_spectra, clip_states, equivalent_angle, frame_distances
 from ..store.symmetry_rows import stored_symmetry
 from .cache import ByteBudgetLRU
 
 log = logging.getLogger("bmsdb.web")
 
-DEFAULT_CACHE_BYTES = 512 << 20
+#: Pictures and poses kept in memory; with the pose index of ~450,000 frames
+#: (~300 MB) the server stays near 500 MB resident.
+DEFAULT_CACHE_BYTES = 128 << 20
+#: Rows of the archive page per request unless asked otherwise.
+DEFAULT_PAGE = 100
+#: Heavy jobs waiting beyond those running before requests are refused (503).
+DEFAULT_QUEUE_LIMIT = 32
+#: Seconds a heavy job may wait and run before its request is answered 503.
+DEFAULT_TIMEOUT_S = 20.0
+#: Seconds a refused client is told to wait.
+RETRY_AFTER_S = 1
 #: Contrast settings (θ_max) whose pictures one clip keeps.
 PICTURE_VARIANTS = 6
 #: Poses in one JSON answer; the page itself takes float32 bytes.
@@ -113,49 +137,112 @@ class ClipView:
         return sum(a.nbytes for a in arrays) + sum(p.nbytes for p in self.pictures.values())
 
 
-class ComputeGate:
-    """One heavy computation at a time (numba's parallel kernels already use every
-    core), and the page's requests before the warm pass: a background holder
-    waits while any foreground request is waiting or running."""
+class ServerBusy(BmsdbError):
+    """Too much heavy work waiting, or a job that waited and ran past its timeout:
+    ask again in ``retry_after`` seconds (the app answers 503 with Retry-After)."""
+
+    def __init__(self, message: str, retry_after: int = RETRY_AFTER_S):
+        self.retry_after = retry_after
+        super().__init__(message)
+
+
+class HeavyPool:
+    """Heavy computations on ``workers`` threads, at most ``queue_limit`` more
+    waiting; ``run`` waits at most ``timeout`` seconds for the answer. A job past
+    the timeout is cancelled when it has not started (one running finishes, its
+    answer dropped); either refusal is :class:`ServerBusy`."""
+
+    def __init__(self, workers: int | None = None, queue_limit: int = DEFAULT_QUEUE_LIMIT,
+                 timeout: float = DEFAULT_TIMEOUT_S):
+        self.workers = workers or max(1, min(4, os.cpu_count() or 1))
+        self.queue_limit = queue_limit
+        self.timeout = timeout
+        self._executor = ThreadPoolExecutor(self.workers, thread_name_prefix="bmsdb-heavy")
+        self._slots = threading.BoundedSemaphore(self.workers + queue_limit)
+        self._lock = threading.Lock()
+        self.stats = {"done": 0, "refused": 0, "timed_out": 0, "in_flight": 0}
+
+    def run(self, fn, *args, **kwargs):
+        if not self._slots.acquire(blocking=False):
+            self._count("refused")
+            raise ServerBusy(f"the server is busy ({self.workers} heavy jobs running, "
+                             f"{self.queue_limit} waiting); try again shortly")
+        self._count("in_flight")
+        try:
+            future = self._executor.submit(fn, *args, **kwargs)
+        except BaseException:
+            self._release()
+            raise
+        future.add_done_callback(lambda _: self._release())
+        try:
+            result = future.result(timeout=self.timeout)
+        except FutureTimeout:
+            future.cancel()
+            self._count("timed_out")
+            raise ServerBusy(f"the request took longer than {self.timeout:g} s; the server is "
+                             "busy, try again shortly") from None
+        self._count("done")
+        return result
+
+    def _release(self) -> None:
+        self._count("in_flight", -1)
+        self._slots.release()
+
+    def _count(self, what: str, by: int = 1) -> None:
+        with self._lock:
+            self.stats[what] += by
+
+    def close(self) -> None:
+        self._executor.shutdown(wait=False, cancel_futures=True)
+
+
+class PoseIndexHolder:
+    """The archive's pose index, opened once and kept: it is read-only between
+    ingests. Opened anew when its files change (an ingest or rebuild saved it) or
+    the catalogue's clips change (so a stale index is refused as on the command
+    line); the embeddings an exact scan reads are computed once per opening."""
+
+    def __init__(self, archive):
+        self.archive = archive
+        self._lock = threading.Lock()
+        self._index = None
+        self._stamp = None
+        self.openings = 0
+
+    def _current_stamp(self):
+        try:
+            st = (self.archive.index_folder / "pose.json").stat()
+            files = (st.st_mtime_ns, st.st_size, st.st_ino)
+        except OSError:
+            files = None
+        return files, self.archive.catalogue.checksum()
+
+    def get(self):
+        stamp = self._current_stamp()
+        with self._lock:
+            if self._index is None or stamp != self._stamp:
+                self._index = None
+                index = self.archive.open_pose_index()   # StoreError when missing or stale
+                if index.factory == "Flat":
+                    index.embeddings()   # what every exact scan reads: once, here
+                self._index, self._stamp = index, stamp
+                self.openings += 1
+            return self._index
+
+
+class OncePerKey:
+    """Locks by key, so a value is built once however many ask for it at once,
+    and builds of different keys run side by side."""
 
     def __init__(self):
         self._lock = threading.Lock()
-        self._cond = threading.Condition()
-        self._foreground = 0
-        self._local = threading.local()
+        self._locks: dict = {}
 
-    def mark_background(self) -> None:
-        self._local.background = True
-
-    @contextmanager
-    def hold(self):
-        if getattr(self._local, "background", False):
-            with self._background():
-                yield
-            return
-        with self._cond:
-            self._foreground += 1
-        try:
-            with self._lock:
-                yield
-        finally:
-            with self._cond:
-                self._foreground -= 1
-                self._cond.notify_all()
-
-    @contextmanager
-    def _background(self):
-        while True:
-            with self._cond:
-                self._cond.wait_for(lambda: self._foreground == 0)
-            self._lock.acquire()
-            if self._foreground == 0:
-                break
-            self._lock.release()  # a request came in between: let it go first
-        try:
-            yield
-        finally:
-            self._lock.release()
+    def lock(self, key) -> threading.Lock:
+        with self._lock:
+            if len(self._locks) > 4096:
+                self._locks = {k: v for k, v in self._locks.items() if v.locked()}
+            return self._locks.setdefault(key, threading.Lock())
 
 
 def encode_png(picture) -> bytes:
@@ -189,6 +276,12 @@ def _public(row: dict) -> dict:
     return {k: v for k, v in row.items() if k not in ("source", "h5_path")}
 
 
+def _summary_of(stored: list[tuple[str, int, float]]) -> list[dict]:
+    """Motif labels of a clip from the catalogue's (motif, count, best score)."""
+    found = {m: {"motif": m, "count": n, "best_score": round(best, 4)} for m, n, best in stored}
+    return [found[m] for m in MOTIFS if m in found]
+
+
 def _summary(motifs: list[dict]) -> list[dict]:
     """Motif labels of a clip: each motif once, with its count and best score."""
     out: dict[str, dict] = {}
@@ -204,18 +297,22 @@ class BrowserService:
     Thread-safe: the web server calls it from many threads."""
 
     def __init__(self, archive, *, cache_bytes: int = DEFAULT_CACHE_BYTES,
-                 max_side: int = MAX_SIDE):
+                 max_side: int = MAX_SIDE, pool: HeavyPool | None = None):
         self.archive = archive
         self.max_side = max_side
         self.views: ByteBudgetLRU[ClipView] = ByteBudgetLRU(cache_bytes, lambda v: v.nbytes)
         self.crosses: ByteBudgetLRU[Rendered] = ByteBudgetLRU(cache_bytes // 8, lambda p: p.nbytes)
         self.analyses: ByteBudgetLRU[dict] = ByteBudgetLRU(
             max(cache_bytes // 64, 1 << 20), lambda m: 200 * (len(m["motifs"]) + len(m["segments"])) + 500)
-        self.gate = ComputeGate()
-        # h5py and the archive's skeleton memo: one reader at a time
-        self._archive_lock = threading.RLock()
-        self._build_lock = threading.Lock()
-        self.warm_state = {"state": "off", "done": 0, "total": 0}
+        self.directions: ByteBudgetLRU[np.ndarray] = ByteBudgetLRU(cache_bytes // 8, lambda a: a.nbytes)
+        self.pool = pool or HeavyPool()
+        self.pose_index = PoseIndexHolder(archive)
+        self._building = OncePerKey()
+        self._metadata_keys: tuple | None = None   # (catalogue stamp, keys)
+        self.warm_state = {"state": "off", "done": 0, "total": 0, "prepared": False}
+
+    def close(self) -> None:
+        self.pool.close()
 
     # ---- clips by name (the catalogue is the only way in) ------------------------
     def key(self, name: str) -> ClipKey:
@@ -223,22 +320,19 @@ class BrowserService:
         are looked up, never used as paths."""
         if not isinstance(name, str) or not name or len(name) > 256:
             raise NotFoundError(f"no clip named {name!r} in the archive")
-        catalogue = self.archive.catalogue
-        with catalogue.session() as s:
-            row = catalogue.require_clip(s, name)
-            return ClipKey(row.name, row.content_sha256, float(row.fps), int(row.frames))
+        row = self.archive.catalogue.clip_facts(name)
+        return ClipKey(row.name, row.content_sha256, float(row.fps), int(row.frames))
 
     def view(self, name: str) -> ClipView:
         key = self.key(name)
         view = self.views.get(key)
         if view is None:
-            with self._build_lock:
+            with self._building.lock(("view", key)):
                 view = self.views.get(key) or self.views.put(key, self._build_view(key))
         return view
 
     def _load(self, key: ClipKey):
-        with self._archive_lock:
-            return self.archive.load_clip(key.name)
+        return self.archive.load_clip(key.name)   # h5py serialises its own calls
 
     def _build_view(self, key: ClipKey) -> ClipView:
         clip = self._load(key)
@@ -253,84 +347,67 @@ class BrowserService:
 
     # ---- the archive page -----------------------------------------------------------
     def list_clips(self, *, motif: str | None = None, q: str | None = None,
-                   where: list[tuple[str, str]] | None = None) -> dict:
-        """Clips with metadata, duration and motif labels, filtered by motif,
-        metadata (``where`` key=value pairs, all must hold) and a search text
-        over names and metadata values (case-insensitive)."""
+                   where: list[tuple[str, str]] | None = None, limit: int = DEFAULT_PAGE,
+                   offset: int = 0, after: str | None = None) -> dict:
+        """One page of clips with metadata, duration and motif labels, filtered by
+        motif (a stored label), metadata (``where`` key=value pairs, all must
+        hold) and a search text over names and metadata values (any case): the
+        catalogue filters, counts and pages (``limit``/``offset``, or ``after``
+        the last name of the page before); nothing here reads a clip file."""
         if motif and motif not in MOTIFS:
             raise ParameterError(f"unknown motif {motif!r}; choose one of {', '.join(MOTIFS)}")
-        with self._archive_lock:
-            everything = self.archive.list_clips()
-            rows = self.archive.list_clips(where) if where else everything
-        labels = self._motif_labels(rows)
-        needle = (q or "").strip().lower()
-        clips = []
-        for row in rows:
-            found = labels[row["name"]]
-            entry = {**_public(row), "motifs": found, "motifs_pending": found is None}
-            if needle and not self._matches(row, needle):
-                continue
-            if motif and not any(m["motif"] == motif for m in found or ()):
-                continue
-            clips.append(entry)
-        return {"clips": clips, "count": len(clips), "total": len(everything),
-                "pending": sum(1 for r in rows if labels[r["name"]] is None),
-                "motifs": list(MOTIFS), "metadata_keys": self._metadata_keys(everything)}
+        catalogue = self.archive.catalogue
+        page = catalogue.page_clips(where, text=(q or "").strip() or None, motif=motif or None,
+                                    limit=limit, offset=offset, after=after)
+        labels = self._motif_labels(page.rows)
+        clips = [{**_public(clip_record(row)), "motifs": labels[row.id],
+                  "motifs_pending": labels[row.id] is None and self.warm_state["state"] == "running"}
+                 for row in page.rows]
+        return {"clips": clips, "count": page.count, "total": page.total,
+                "offset": offset, "limit": limit,
+                "next_offset": offset + len(clips) if offset + len(clips) < page.count else None,
+                "unanalysed": sum(1 for c in clips if c["motifs"] is None),
+                "pending": sum(1 for c in clips if c["motifs_pending"]),
+                "motifs": list(MOTIFS), "metadata_keys": self.metadata_keys()}
 
-    @staticmethod
-    def _matches(row: dict, needle: str) -> bool:
-        texts = [row["name"], *(str(v) for v in (row.get("metadata") or {}).values())]
-        return any(needle in t.lower() for t in texts)
+    def metadata_keys(self) -> dict:
+        """For the page's filter: each metadata key with its values (the
+        catalogue's, kept until a clip comes or goes)."""
+        catalogue = self.archive.catalogue
+        stamp = catalogue.stamp()
+        cached = self._metadata_keys
+        if cached is None or cached[0] != stamp:
+            cached = self._metadata_keys = (stamp, catalogue.metadata_values())
+        return cached[1]
 
-    @staticmethod
-    def _metadata_keys(rows: list[dict], limit: int = 60) -> dict:
-        """For the page's filter: each metadata key with (up to ``limit``) values."""
-        keys: dict[str, set] = {}
-        for row in rows:
-            for k, v in (row.get("metadata") or {}).items():
-                keys.setdefault(k, set()).add(str(v))
-        return {k: sorted(v)[:limit] for k, v in sorted(keys.items())}
-
-    def _motif_labels(self, rows: list[dict]) -> dict[str, list | None]:
-        """Motif summary per clip: from the catalogue, else from an analysis made
-        here; None while neither exists (the warm pass will make it)."""
-        stored: dict[str, list[dict]] = {}
-        try:
-            for motif in MOTIFS:
-                for hit in motif_query(self.archive, motif):
-                    stored.setdefault(hit["clip"], []).append(hit)
-        except Exception as exc:  # a catalogue without motif tables: analyses only
-            log.warning("motif labels from the catalogue failed: %s", exc)
-        contents = {name: content for content, name in self.archive.catalogue.known_contents().items()}
+    def _motif_labels(self, rows) -> dict[int, list | None]:
+        """Motif summary per clip of a page: the catalogue's, else an analysis made
+        here; None while neither exists (the clip page makes one when opened)."""
+        catalogue = self.archive.catalogue
+        ids = [row.id for row in rows]
+        stored = catalogue.motif_summaries(ids)
+        segmented = catalogue.segmented(ids)
         out = {}
         for row in rows:
-            name = row["name"]
-            if name in stored:
-                out[name] = _summary(stored[name])
+            if row.id in stored:
+                out[row.id] = _summary_of(stored[row.id])
                 continue
-            key = ClipKey(name, contents.get(name, ""), float(row["fps"]), int(row["frames"]))
+            key = ClipKey(row.name, row.content_sha256, float(row.fps), int(row.frames))
             cached = self.analyses.get(key)
             if cached is not None:
-                out[name] = _summary(cached["motifs"])
+                out[row.id] = _summary(cached["motifs"])
             else:  # analysed at ingest with nothing found, or not analysed yet
-                out[name] = [] if self._has_stored_segments(name) else None
+                out[row.id] = [] if row.id in segmented else None
         return out
-
-    def _has_stored_segments(self, name: str) -> bool:
-        try:
-            return bool(clip_motifs(self.archive, name)["segments"])
-        except Exception:
-            return False
 
     # ---- one clip --------------------------------------------------------------------
     def describe(self, name: str) -> dict:
         """The catalogue's record of a clip, its skeleton for drawing, and how
         its pictures are decimated."""
         view = self.view(name)
-        with self._archive_lock:
-            info = _public(self.archive.describe(name))
-            with self.archive.catalogue.session() as s:  # a gait's symmetry figures, or None
-                info["symmetry"] = stored_symmetry(s, [name]).get(name)
+        info = _public(self.archive.describe(name))
+        with self.archive.catalogue.session() as s:  # a gait's symmetry figures, or None
+            info["symmetry"] = stored_symmetry(s, [name]).get(name)
         info.update({
             "skeleton_bones": list(view.bones), "parents": view.parents.tolist(),
             "bone_twins": view.bone_twins.tolist(), "joints": list(view.joints),
@@ -361,10 +438,9 @@ class BrowserService:
 
     def _render(self, view: ClipView, view_kind: str, contrast: ContrastMap) -> Rendered:
         if view.means is None:
-            with self.gate.hold():
-                view.means = block_mean_spectra(view.states, None, twins=view.twins,
-                                                block=view.block, metric=METRIC,
-                                                weights=view.weights, dtype=np.float32)
+            view.means = self.pool.run(block_mean_spectra, view.states, None, twins=view.twins,
+                                       block=view.block, metric=METRIC, weights=view.weights,
+                                       dtype=np.float32)
         z, zs = view.means
         title = (f"{view.name}: Z red, Z* cyan; {METRIC} metric, {JOINTS} joints "
                  f"({len(view.joints)}), root {ROOT}")
@@ -429,10 +505,11 @@ class BrowserService:
             return {**stored, "source": "catalogue"}
         cached = self.analyses.get(key)
         if cached is None:
-            clip = self._load(key)
-            with self.gate.hold():
-                cached = self.analyses.get(key) or analyse_clip(clip).to_dict()
-            cached = self.analyses.put(key, {**cached, "source": "analysis"})
+            with self._building.lock(("analysis", key)):
+                cached = self.analyses.get(key)
+                if cached is None:
+                    found = self.pool.run(lambda: analyse_clip(self._load(key)).to_dict())
+                    cached = self.analyses.put(key, {**found, "source": "analysis"})
         return cached
 
     @staticmethod
@@ -451,14 +528,14 @@ class BrowserService:
                                  f"0..{key.frames}", clip=name)
         if not 1 <= top <= 100:
             raise ParameterError(f"top must be between 1 and 100, got {top}")
-        with self.gate.hold(), self._archive_lock:
-            hits = phrase_query(self.archive, key.name, start, end, reflected=reflected,
-                                reversed=reversed, tempo=tempo, top=top)
-        fps = {}
+        index = self.pose_index.get()
+        hits = self.pool.run(lambda: phrase_query(
+            self.archive, key.name, start, end, reflected=reflected, reversed=reversed,
+            tempo=tempo, top=top, index=index, states=(self._directions(key), key.fps)))
         rows = []
         for hit in hits:
             row = {**hit.to_dict(), "confidence": round(hit.confidence, 4)}
-            rate = fps.get(row["clip"]) or fps.setdefault(row["clip"], self.key(row["clip"]).fps)
+            rate = index.entries[hit.clip_id].fps   # the index's record: no lookup per hit
             row.update({"start_s": round(row["start"] / rate, 3), "end_s": round(row["end"] / rate, 3)})
             rows.append(row)
         return {"query": {"clip": key.name, "start": start, "end": end,
@@ -466,6 +543,15 @@ class BrowserService:
                           "reflected": reflected, "reversed": reversed,
                           "tempo": list(tempo), "top": top},
                 "hits": rows}
+
+    def _directions(self, key: ClipKey) -> np.ndarray:
+        """The clip's pose-index footing (:func:`bmsdb.poses.direction_states`), kept."""
+        found = self.directions.get(key)
+        if found is None:
+            with self._building.lock(("directions", key)):
+                found = self.directions.get(key) or self.directions.put(
+                    key, direction_states(self._load(key)))
+        return found
 
     def cross(self, a: str, b: str, theta_max: float | None = None) -> Rendered:
         """The cross-spectrum picture of clip a (rows) against clip b (columns):
@@ -477,26 +563,44 @@ class BrowserService:
         cache_key = (va.key, vb.key, contrast.theta_max)
         found = self.crosses.get(cache_key)
         if found is None:
-            with self.gate.hold():
-                picture = states_picture(
-                    va.states, vb.states, twins=va.twins, fps=va.fps, vs_fps=vb.fps,
-                    view="square", metric=METRIC, weights=va.weights,
-                    theta_max=contrast.theta_max, max_side=self.max_side,
-                    title=f"{a} vs {b}: Z_AB red, Z*_AB cyan; {METRIC} metric, {JOINTS} joints",
-                    info={"clip": a, "vs": b, "metric": METRIC, "joints": JOINTS, "root": ROOT})
+            picture = self.pool.run(
+                states_picture,
+                va.states, vb.states, twins=va.twins, fps=va.fps, vs_fps=vb.fps,
+                view="square", metric=METRIC, weights=va.weights,
+                theta_max=contrast.theta_max, max_side=self.max_side,
+                title=f"{a} vs {b}: Z_AB red, Z*_AB cyan; {METRIC} metric, {JOINTS} joints",
+                info={"clip": a, "vs": b, "metric": METRIC, "joints": JOINTS, "root": ROOT})
             png = encode_png(picture)
             found = self.crosses.put(cache_key, Rendered(png, _picture_metadata(picture, png)))
         return found
 
-    # ---- the warm pass and state -------------------------------------------------------
+    # ---- getting ready: code, not data ---------------------------------------------------
+    def prepare(self) -> None:
+        """What the server does in the background at start: load the compiled
+        kernels (numba's cache) on a few synthetic frames and open the pose index,
+        so the first requests do not pay for them. Reads no clip file."""
+        self.warm_state = {**self.warm_state, "prepared": False}
+        rng = np.random.default_rng(0)
+        q = rng.normal(size=(48, 15, 4))
+        q /= np.linalg.norm(q, axis=-1, keepdims=True)
+        twins = np.arange(15)
+        block_mean_spectra(q, None, twins=twins, block=4, metric=METRIC, dtype=np.float32)
+        block_mean_spectra(q, q[:20], twins=twins, block=4, metric=METRIC, dtype=np.float32)
+        frame_distances(q[:1], q[1:2], metric=METRIC)
+        try:
+            self.pose_index.get()
+        except BmsdbError as exc:   # no index yet: queries will say so
+            log.warning("pose index: %s", exc)
+        self.warm_state["prepared"] = True
+
+    # ---- the warm pass (opt-in) and state ------------------------------------------------
     def warm(self, stop: threading.Event | None = None) -> None:
         """Fill the caches: pictures of every clip while the budget lasts, then
-        the motif analyses the catalogue lacks. Yields to the page's requests."""
+        the motif analyses the catalogue lacks (``serve --warm``; reads every
+        clip, so off by default)."""
         stop = stop or threading.Event()
-        self.gate.mark_background()
-        with self._archive_lock:
-            names = [row["name"] for row in self.archive.list_clips()]
-        self.warm_state = {"state": "running", "done": 0, "total": 2 * len(names)}
+        names = [row["name"] for row in self.archive.list_clips()]
+        self.warm_state = {**self.warm_state, "state": "running", "done": 0, "total": 2 * len(names)}
         for name in names:
             if stop.is_set():
                 return
@@ -519,6 +623,9 @@ class BrowserService:
 
     def status(self) -> dict:
         return {"clips": self.archive.catalogue.count_clips(), "warm": dict(self.warm_state),
+                "heavy": {"workers": self.pool.workers, "queue_limit": self.pool.queue_limit,
+                          "timeout_s": self.pool.timeout, **self.pool.stats},
+                "pose_index_openings": self.pose_index.openings,
                 "cache": {"clips": len(self.views), "bytes": self.views.nbytes,
                           "max_bytes": self.views.max_bytes, "crosses": len(self.crosses),
                           "analyses": len(self.analyses)}}

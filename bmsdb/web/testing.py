@@ -80,3 +80,51 @@ def headless_chromium(width: int = 1400, height: int = 1000):
     finally:
         driver.quit()
         shutil.rmtree(profile, ignore_errors=True)
+
+
+#: What the generated clips are made of: (fixture clip, what it shows).
+GENERATED_SOURCES = (("07_01", "walk"), ("09_06", "run"), ("05_11", "dance"), ("60_10", "salsa"))
+
+
+def generated_clips(fixtures, out, count: int = 300, seed: int = 0) -> list[str]:
+    """``count`` small AMC clips made from the real CMU fixture clips in
+    ``fixtures`` (slices of 40-120 frames, some mirrored, re-timed, or two
+    slices played one after the other with :mod:`bmsdb.compose`), written to
+    ``out`` with the subjects' ASF files and a metadata sheet ``sheet.tsv``
+    (description, kind, subject). Returns the clip names, ``SS_NNN`` in CMU naming."""
+    import numpy as np
+
+    from ..compose import concatenate, retime
+    from ..clip import read_clip
+    from pathlib import Path
+
+    fixtures, out = Path(fixtures), Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    sources = {}
+    for name, what in GENERATED_SOURCES:
+        subject = name.split("_")[0]
+        asf = fixtures / f"{subject}.asf"
+        (out / asf.name).write_bytes(asf.read_bytes())
+        sources[name] = (read_clip(fixtures / f"{name}.amc", asf=asf), what, subject)
+    lines = ["trial_id\tsubject\ttrial\tdescription\tkind"]
+    names = []
+    for k in range(count):
+        source, what, subject = sources[GENERATED_SOURCES[k % len(GENERATED_SOURCES)][0]]
+        length = int(rng.integers(40, 121))
+        start = int(rng.integers(0, source.frames - length))
+        clip = source[start:start + length]
+        kind = ("slice", "mirrored", "retimed", "composed")[int(rng.integers(0, 4))]
+        if kind == "mirrored":
+            clip = clip.mirrored()
+        elif kind == "retimed":
+            clip = retime(clip, float(rng.uniform(0.8, 1.25)))
+        elif kind == "composed":
+            other = int(rng.integers(0, source.frames - length))
+            clip = concatenate([clip, source[other:other + length]])
+        name = f"{subject}_{k + 100:03d}"
+        clip.write(out / f"{name}.amc", "amc")
+        lines.append(f"{name}\t{int(subject)}\t{k + 100}\t{what} {kind} {k}\t{kind}")
+        names.append(name)
+    (out / "sheet.tsv").write_text("\n".join(lines) + "\n")
+    return names

@@ -12,10 +12,12 @@ def register(app: typer.Typer) -> None:
               host: str = typer.Option("127.0.0.1", "--host",
                                        help="Address to listen on (default: loopback only)."),
               port: int = typer.Option(8765, "--port", help="TCP port."),
-              warm: bool = typer.Option(True, "--warm/--no-warm",
-                                        help="Precompute every clip's pictures and poses in "
-                                             "the background from start-up."),
-              cache_mb: int = typer.Option(512, "--cache-mb", min=16,
+              warm: bool = typer.Option(False, "--warm/--no-warm",
+                                        help="Precompute every clip's pictures and motif "
+                                             "analyses in the background from start-up (reads "
+                                             "every clip; by default each is made when first "
+                                             "asked for)."),
+              cache_mb: int = typer.Option(128, "--cache-mb", min=16,
                                            help="Memory for cached pictures and poses (MB).")):
         """Browse the archive at http://HOST:PORT/: clips, spectra, motifs, a stick-figure
         player and phrase queries, with a JSON API under /api/ (see the README). Read-only;
