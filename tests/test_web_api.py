@@ -465,7 +465,9 @@ def test_app_over_an_open_service_in_many_threads(store):
         with TestClient(create_app(service, warm=True, close_archive=False)) as c:
             urls = ([f"/api/clips/60_10/distance?i={k}&j={2 * k}" for k in range(40)]
                     + ["/api/clips/05_11/spectrum.png", "/api/cross.png?a=05_11&b=60_10",
-                       "/api/query/phrase?clip=05_11&start=0&end=100", "/api/clips"])
+                       "/api/clips"]
+                    # one clip's states built once while several queries want them
+                    + [f"/api/query/phrase?clip=05_11&start={k}&end={k + 100}" for k in range(6)])
             with ThreadPoolExecutor(8) as pool:
                 codes = list(pool.map(lambda u: c.get(u).status_code, urls))
         assert codes == [200] * len(urls)

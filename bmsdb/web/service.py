@@ -549,8 +549,9 @@ class BrowserService:
         found = self.directions.get(key)
         if found is None:
             with self._building.lock(("directions", key)):
-                found = self.directions.get(key) or self.directions.put(
-                    key, direction_states(self._load(key)))
+                found = self.directions.get(key)   # (an array: no truth value)
+                if found is None:
+                    found = self.directions.put(key, direction_states(self._load(key)))
         return found
 
     def cross(self, a: str, b: str, theta_max: float | None = None) -> Rendered:
