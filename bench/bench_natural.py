@@ -41,6 +41,7 @@ import bmsdb  # noqa: E402
 from bmsdb.index import PoseIndex  # noqa: E402
 from bmsdb.kinematics import mirror_permutation  # noqa: E402
 from bmsdb.motifs import MOTIFS, MotifParams, analysis_frames, detect_motifs  # noqa: E402
+from bmsdb.poses import POSE_SLOTS, SLOT_TWINS, direction_states  # noqa: E402
 from bmsdb.query import NATURAL_SPACING, make_phrase, search_phrase  # noqa: E402
 from bmsdb.segmentation import segment  # noqa: E402
 from bmsdb.spectra import bilateral_spectra, equivalent_angle, rapidity  # noqa: E402
@@ -61,7 +62,7 @@ def load_takes(mocap6: Path, cmu: Path):
         q, names = clip.states()
         idx = analysis_frames(clip.frames, clip.fps, RATE)
         takes.append({"name": seq["name"], "clip": clip, "states": q, "idx": idx,
-                      "bouts": seq["bouts"], "names": names})
+                      "poses": direction_states(clip), "bouts": seq["bouts"], "names": names})
     return takes
 
 
@@ -110,11 +111,11 @@ def spaced(candidates, query, takes, length, spacing=NATURAL_SPACING, top=4 * TO
     return kept
 
 
-def bmsdb_method(index, takes, **options):
+def bmsdb_method(index, takes, key="states", **options):
     def run(query):
         k, _, s, e = query
         t = takes[k]
-        phrase = make_phrase(t["states"], t["clip"].fps, s, e, index.twins, top=4 * TOP,
+        phrase = make_phrase(t[key], t["clip"].fps, s, e, index.twins, top=4 * TOP,
                              own_clip=k + 1, **options)
         return [(h.clip_id - 1, h.start, h.end) for h in search_phrase(phrase, index, exact=True)]
     return run
@@ -190,22 +191,33 @@ def dtw_method(takes):
     return run
 
 
-def build_index(takes):
-    names = takes[0]["names"]
-    twins = mirror_permutation(takes[0]["clip"].skeleton, names)
+def build_index(takes, key="states"):
+    """A pose index of the takes: joint rotations (``states``, the paper's joints)
+    or the footing the archive indexes (``poses``, bmsdb.poses)."""
+    if key == "poses":
+        names, twins = POSE_SLOTS, SLOT_TWINS
+    else:
+        names = takes[0]["names"]
+        twins = mirror_permutation(takes[0]["clip"].skeleton, names)
     index = PoseIndex(Path(tempfile.mkdtemp(prefix="bmsdb-natural-")), "Flat", names, twins)
     for k, t in enumerate(takes, start=1):
-        index.add_clip(k, t["name"], t["states"][t["idx"]].astype(np.float32), t["clip"].fps,
+        index.add_clip(k, t["name"], t[key][t["idx"]].astype(np.float32), t["clip"].fps,
                        t["clip"].frames)
     return index
 
 
 def retrieval(takes):
     index = build_index(takes)
+    footing = build_index(takes, "poses")
     queries = queries_of(takes)
     methods = {
-        "bmsdb paths 0.8-1.25, spaced 1/4 (default)": bmsdb_method(index, takes, tempo=(0.8, 1.25),
-                                                                    max_deg=None, spacing=NATURAL_SPACING),
+        "bmsdb default: the archive's footing, paths 0.8-1.25, 1/4": bmsdb_method(
+            footing, takes, "poses", tempo=(0.8, 1.25), max_deg=None, spacing=NATURAL_SPACING),
+        "bmsdb band, the archive's footing": bmsdb_method(
+            footing, takes, "poses", tempo=(0.8, 1.25), max_deg=None, spacing=NATURAL_SPACING,
+            variant="band"),
+        "bmsdb paths 0.8-1.25, spaced 1/4, joint rotations": bmsdb_method(
+            index, takes, tempo=(0.8, 1.25), max_deg=None, spacing=NATURAL_SPACING),
         "bmsdb band 0.8-1.25, spaced 1/4": bmsdb_method(index, takes, tempo=(0.8, 1.25), max_deg=None,
                                                         spacing=NATURAL_SPACING, variant="band"),
         "bmsdb paths 1x, spaced 1/4": bmsdb_method(index, takes, tempo=(1, 1), max_deg=None,
@@ -220,7 +232,7 @@ def retrieval(takes):
     }
     print(f"phrase queries: the middle {PHRASE_S:g} s of {len(queries)} labelled bouts, "
           f"against the three takes ({sum(t['idx'].size for t in takes)} poses at {RATE:g} Hz)")
-    print(f"  {'method':48s} {'P@10':>6s} {'across':>7s} {'hits':>5s} {'p50 ms':>8s}")
+    print(f"  {'method':58s} {'P@10':>6s} {'across':>7s} {'hits':>5s} {'p50 ms':>8s}")
     for name, run in methods.items():
         p, pa, n, times = [], [], [], []
         try:
@@ -235,7 +247,7 @@ def retrieval(takes):
             p.append(precision(hits, takes, q, False))
             pa.append(precision(hits, takes, q, True))
             n.append(min(TOP, len(hits)))
-        print(f"  {name:48s} {np.mean(p):6.3f} {np.mean(pa):7.3f} {np.mean(n):5.1f} "
+        print(f"  {name:58s} {np.mean(p):6.3f} {np.mean(pa):7.3f} {np.mean(n):5.1f} "
               f"{np.median(times) * 1000:8.1f}")
 
 
