@@ -109,6 +109,7 @@ def prepare_clip_file(job: IngestJob) -> dict:
     ``job.temp_path``. Returns plain data (errors too: exceptions do not cross
     processes well)."""
     from .poses import clip_analysis
+    from .spectra.stored import clip_stored_spectra
     from .store.hdf5 import sha256_text, write_clip_file
     try:
         read = read_source(job.path, **job.options)
@@ -116,11 +117,11 @@ def prepare_clip_file(job: IngestJob) -> dict:
         clip = Clip(job.name, read.skeleton, read.motion, fps, source=job.source,
                     metadata=job.metadata)
         content = hashlib.sha256(read.content).hexdigest()
+        analysis = clip_analysis(clip)   # motifs and index states, in the worker too
         payload = write_clip_file(job.temp_path, clip, skeleton_text=read.skeleton_text,
                                   skeleton_format=read.skeleton_format, options=read.options,
                                   content_sha256=content, quaternions=job.quaternions,
-                                  created_by=CREATED_BY)
-        analysis = clip_analysis(clip)   # motifs and index states, in the worker too
+                                  created_by=CREATED_BY, spectra=clip_stored_spectra(clip))
     except BaseException as exc:
         _unlink(job.temp_path)
         if isinstance(exc, (KeyboardInterrupt, SystemExit)):
@@ -623,6 +624,8 @@ class Archive:
                 except (BmsdbError, OSError) as exc:
                     problem.detail += f"; could not analyse it: {exc}"
             report.problems.append(problem)
+        from .store.spectra_check import check_stored_spectra
+        check_stored_spectra(self, rows, report, repair)
         self._check_index_debris(report, repair)
         state = maintenance.health(self.index_folder, self.catalogue)
         if rows and state["stale"]:

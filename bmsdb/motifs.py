@@ -693,8 +693,11 @@ def analysis_frames(frames: int, fps: float, target_fps: float) -> np.ndarray:
 
 
 def analyse_clip(clip, params: MotifParams | None = None, joints="paper",
-                 root: str = "heading-free", metric: str = "paper") -> MotifResult:
-    """Segments, motifs and descriptors of a clip (frames at the clip's rate)."""
+                 root: str = "heading-free", metric: str = "paper",
+                 spectra=None) -> MotifResult:
+    """Segments, motifs and descriptors of a clip (frames at the clip's rate).
+    ``spectra``: the clip's stored spectrum (:class:`bmsdb.spectra.stored.StoredSpectra`),
+    read instead of computing Z and Z* from the states (the same findings)."""
     from .kinematics import mirror_permutation
     from .spectra import bilateral_spectra, equivalent_angle, rapidity as spectra_rapidity
 
@@ -705,13 +708,18 @@ def analyse_clip(clip, params: MotifParams | None = None, joints="paper",
     rate = (len(idx) - 1) / ((clip.frames - 1) / clip.fps) if clip.frames > 1 else clip.fps
     rapidity = _block_mean(spectra_rapidity(q, clip.fps, metric=metric, unit="deg/s"), idx)
     windows = _windows(len(idx), rate)
+    if spectra is not None:
+        spectra.check_serves(idx, metric=metric, joints=joints, root=root, params=p)
     findings: list[Finding] = []
     segments: list[tuple[int, int]] = []
     descriptors = []
     for w0, w1 in windows:
-        z, zs = bilateral_spectra(q[idx[w0:w1]], twins=twins, metric=metric, dtype=np.float32)
-        z_deg = equivalent_angle(1.0 - z.astype(np.float64), metric)
-        zs_deg = equivalent_angle(1.0 - zs.astype(np.float64), metric)
+        if spectra is not None:
+            z_deg, zs_deg = spectra.window(w0, w1)
+        else:
+            z, zs = bilateral_spectra(q[idx[w0:w1]], twins=twins, metric=metric, dtype=np.float32)
+            z_deg = equivalent_angle(1.0 - z.astype(np.float64), metric)
+            zs_deg = equivalent_angle(1.0 - zs.astype(np.float64), metric)
         found = detect_motifs(z_deg, zs_deg, rapidity[w0:w1], rate, p)
         keep_lo, keep_hi = _window_core(w0, w1, windows, len(idx), rate)
         findings += [_shift(f, w0) for f in found if keep_lo <= f.start + w0 < keep_hi]

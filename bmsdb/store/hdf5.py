@@ -1,6 +1,6 @@
 """One HDF5 file per clip: the file format, its writer and its reader.
 
-Layout, ``format_version`` 2 (every group carries its own ``format_version``)::
+Layout, ``format_version`` 3 (every group carries its own ``format_version``)::
 
     /              attrs  format="bmsdb-clip", format_version, name, fps, frames,
                           source_format ("amc" | "bvh"), content_sha256 (of the motion
@@ -23,11 +23,25 @@ Layout, ``format_version`` 2 (every group carries its own ``format_version``)::
                    the skeleton is rebuilt exactly by the format's reader
         joint_names (J,) strings
 
-Version 1 (bmsdb 0.1, AMC only) is still read: its /skeleton has ``asf_text``,
-``asf_sha256``, ``bone_names`` and ``length_unit``, its /motion ``asf_header``
-and ``comments`` attributes.
     /derived       attrs  format_version
         /<kind>/<key>   attrs format_version, kind, params (JSON); the arrays
+    /spectra       (version 3) the bilateral spectrum, :mod:`bmsdb.spectra.stored`:
+                   attrs  format_version, kind="bilateral", metric, joints, root,
+                          joint_names (JSON), params (JSON: every SpectraParams
+                          field), fps, clip_frames, analysis_frames (M), rate, width
+                          (W), block, angle ("theta = 2*arccos(1 - D), degrees"),
+                          step_deg, max_error_deg, no_pair (65535), codes_sha256
+        frames (M,) int32              the analysis frames, indices of clip frames
+        band/z, band/zs (M, W) uint16  round(theta/step) of Z[i, i+k], Z*[i, i+k]
+        coarse/z_mean, coarse/zs_mean (P, P) uint16   angle of the block mean of Z, Z*
+        coarse/z_min, coarse/zs_min (P, P) uint16     least angle in the block
+
+Version 2 has no /spectra (``check --repair`` adds one without touching the rest;
+the root keeps its version, and /spectra says its own). Version 1 (bmsdb 0.1,
+AMC only) is still read: its /skeleton has ``asf_text``, ``asf_sha256``,
+``bone_names`` and ``length_unit``, its /motion ``asf_header`` and ``comments``
+attributes. The spectrum is not in the payload hash: it is derived, and repair
+may replace it.
 
 Arrays are chunked along time and stored gzip+shuffle. A published file is never
 modified in place: :func:`put_derived` writes a new file and renames it over the
@@ -52,6 +66,8 @@ from ..motion import Motion
 from ..plain import to_plain
 from ..skeleton import Skeleton
 from ..versions import check_version, current
+from ..spectra.stored import LAYOUT_VERSION as SPECTRA_LAYOUT
+from ..spectra.stored import NO_PAIR, SpectraParams, StoredSpectra
 from .encoding import decode_decimal, encode_decimal
 from .folder import QUATERNION_STORAGE, fsync_dir  # noqa: F401  (QUATERNION_STORAGE: as before)
 
@@ -73,10 +89,12 @@ def sha256_text(text: str) -> str:
 # ---- writing -----------------------------------------------------------------
 def write_clip_file(path, clip: Clip, *, skeleton_text: str, content_sha256: str,
                     quaternions: str = "float64", created_by: str = "",
-                    skeleton_format: str | None = None, options: dict | None = None) -> str:
+                    skeleton_format: str | None = None, options: dict | None = None,
+                    spectra: StoredSpectra | None = None) -> str:
     """Write ``clip`` to a new file at ``path`` (a temporary name: the caller
     publishes it) and fsync it. ``skeleton_text`` is what the format's reader
-    rebuilds the skeleton from (with ``options``). Returns the payload hash."""
+    rebuilds the skeleton from (with ``options``); ``spectra`` its stored
+    spectrum (``/spectra``), if computed. Returns the payload hash."""
     skeleton_format = skeleton_format or clip.skeleton.source_format or "asf"
     options = dict(options or {})
     if quaternions not in QUATERNION_STORAGE:
@@ -105,6 +123,8 @@ def write_clip_file(path, clip: Clip, *, skeleton_text: str, content_sha256: str
             _write_skeleton(h5.create_group("skeleton"), clip.skeleton, skeleton_text,
                             skeleton_format, options)
             h5.create_group("derived").attrs["format_version"] = FORMAT_VERSION
+            if spectra is not None:
+                _write_spectra(h5, spectra)
             image = _file_image(h5)
         write_file_bytes(path, image)
     except OSError as exc:
@@ -159,6 +179,34 @@ def _write_skeleton(group: h5py.Group, skeleton: Skeleton, text: str, skeleton_f
                         "rig": skeleton.rig})
     group.create_dataset("text", data=text, dtype=h5py.string_dtype())
     group.create_dataset("joint_names", data=list(skeleton.names), dtype=h5py.string_dtype())
+
+
+def spectra_sha256(spectra: StoredSpectra) -> str:
+    """A hash of a stored spectrum's arrays: damage shows without recomputing it."""
+    h = hashlib.sha256()
+    for name, array in spectra.arrays().items():
+        a = np.ascontiguousarray(array)
+        h.update(f"|{name}{a.dtype.str}{a.shape}|".encode())
+        h.update(a.astype(a.dtype.newbyteorder("<"), copy=False).tobytes())
+    return h.hexdigest()
+
+
+def _write_spectra(h5: h5py.Group, spectra: StoredSpectra) -> None:
+    p = spectra.params
+    group = h5.create_group("spectra", track_order=True)
+    group.attrs.update({
+        "format_version": SPECTRA_LAYOUT, "kind": "bilateral", "metric": p.metric,
+        "joints": p.joints, "root": p.root, "joint_names": _json(list(spectra.joint_names)),
+        "params": _json(p.to_dict()), "fps": spectra.fps, "clip_frames": spectra.clip_frames,
+        "analysis_frames": int(spectra.frames.size), "rate": spectra.rate,
+        "width": spectra.width, "block": spectra.block,
+        "angle": "theta = 2*arccos(1 - D), degrees" if p.metric == "paper"
+                 else "theta = 2*arcsin(sqrt(D)), degrees",
+        "step_deg": p.step_deg, "max_error_deg": p.max_error_deg, "no_pair": int(NO_PAIR),
+        "codes_sha256": spectra_sha256(spectra)})
+    for name, array in spectra.arrays().items():
+        where, _, leaf = name.rpartition("/")
+        _dataset(group.require_group(where) if where else group, leaf, array)
 
 
 def _dataset(group: h5py.Group, name: str, data: np.ndarray) -> h5py.Dataset:
@@ -241,6 +289,8 @@ class ClipFile:
             for group in (self._group("motion"), self._group("skeleton"),
                           self._group("derived")):
                 check_format_version(group, self.path)
+            if "spectra" in self._h5:
+                check_format_version(self._h5["spectra"], self.path)
         except BaseException as exc:
             self._h5.close()
             if isinstance(exc, _DAMAGE):
@@ -407,6 +457,33 @@ class ClipFile:
             clip.__dict__["translation"] = self.read_translation()
         return clip
 
+    # ---- the stored spectrum ---------------------------------------------------
+    @property
+    def has_spectra(self) -> bool:
+        return "spectra" in self._h5
+
+    def read_spectra(self, verify: bool = True) -> StoredSpectra | None:
+        """The stored spectrum (None in a file without one: version 1 and 2);
+        ``verify`` checks its arrays against the hash it records (IntegrityError)."""
+        group = self._h5.get("spectra")
+        if group is None:
+            return None
+        a = group.attrs
+        known = SpectraParams.__dataclass_fields__
+        params = SpectraParams(**{k: v for k, v in json.loads(a["params"]).items() if k in known})
+        arrays = {name: self._read(group[name]) for name in
+                  ("frames", "band/z", "band/zs", "coarse/z_mean", "coarse/zs_mean",
+                   "coarse/z_min", "coarse/zs_min")}
+        spectra = StoredSpectra(arrays["frames"], arrays["band/z"], arrays["band/zs"],
+                                int(a["block"]), arrays["coarse/z_mean"],
+                                arrays["coarse/zs_mean"], arrays["coarse/z_min"],
+                                arrays["coarse/zs_min"], float(a["fps"]), int(a["clip_frames"]),
+                                tuple(json.loads(a["joint_names"])), params)
+        if verify and spectra_sha256(spectra) != str(a.get("codes_sha256", "")):
+            raise IntegrityError("the stored spectrum does not match the hash recorded with it",
+                                 file=self.path, clip=self.name)
+        return spectra
+
     # ---- derived data --------------------------------------------------------
     def derived(self, kind: str, params: dict) -> dict[str, np.ndarray] | None:
         entry = self._h5.get(f"derived/{_check_kind(kind)}/{derived_key(params)}")
@@ -476,6 +553,26 @@ def put_derived(path, temp_path, kind: str, params: dict, arrays: dict) -> None:
         except OSError as exc:
             _unlink(temp_path)
             raise StoreError(f"cannot write derived data: {exc}", file=path) from None
+        except BaseException:
+            _unlink(temp_path)
+            raise
+    publish(temp_path, path)
+
+
+def put_spectra(path, temp_path, spectra: StoredSpectra) -> None:
+    """Store ``spectra`` as the clip file's ``/spectra``, replacing what is there
+    (copy on write, as :func:`put_derived`; the caller serializes writers)."""
+    path, temp_path = os.fspath(path), os.fspath(temp_path)
+    with ClipFile(path) as source:
+        try:
+            with _in_memory_file() as out:
+                _copy_except(source._h5, out, skip="/spectra")
+                _write_spectra(out, spectra)
+                image = _file_image(out)
+            write_file_bytes(temp_path, image)
+        except OSError as exc:
+            _unlink(temp_path)
+            raise StoreError(f"cannot write the stored spectrum: {exc}", file=path) from None
         except BaseException:
             _unlink(temp_path)
             raise
