@@ -256,7 +256,7 @@ class Archive:
         return store is not None and ArchiveFolder.exists(store)
 
     @classmethod
-    def init(cls, store, db_url: str | None = None, quaternions: str = "float64") -> "Archive":
+    def init(cls, store, db_url: str | None = None, quaternions: str = "none") -> "Archive":
         """Create an archive at ``store`` (or bring an existing one's catalogue
         schema up to date). ``db_url`` None: SQLite in the folder; else a
         PostgreSQL URL for a shared catalogue, recorded in ``archive.json``."""

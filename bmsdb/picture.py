@@ -393,6 +393,23 @@ def spectra_picture(spectra, *, view: str = "square", theta_max: float = DEFAULT
                           title=_title(s, spectra.metric), info=_info(s, spectra.metric))
 
 
+def stored_picture(spectra, *, view: str = "square", theta_max: float = DEFAULT_THETA_MAX,
+                   clip: str = "") -> SpectrumPicture:
+    """The picture of a clip's stored spectrum (a
+    :class:`~bmsdb.spectra.stored.StoredSpectra`): the block means of its coarse
+    level, one pixel per ``spectra.block`` clip frames, drawn as :func:`clip_picture`
+    draws its own (those average every frame pair; these the analysis frames')."""
+    p = spectra.params
+    z, zs = spectra.coarse_spectra()
+    n = spectra.clip_frames
+    title = (f"{clip}: Z red, Z* cyan; {p.metric} metric, {p.joints} joints "
+             f"({len(spectra.joint_names)}), root {p.root}; stored")
+    info = {"clip": clip, "vs": None, "metric": p.metric, "joints": p.joints,
+            "joint_names": list(spectra.joint_names), "root": p.root, "stored": True}
+    return render_spectra(z, zs, view=view, fps=spectra.fps, block=spectra.block, frames=(n, n),
+                          contrast=ContrastMap(p.metric, theta_max), title=title, info=info)
+
+
 # ---- motifs drawn on the triangle ------------------------------------------------
 
 #: One colour per motif, legible on red, cyan, black and white.

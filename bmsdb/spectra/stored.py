@@ -26,8 +26,9 @@ with its thresholds after a 3-frame smoothing, so there a value above the
 ceiling (3 × the largest such threshold, 12°: 36°) is stored as the ceiling —
 no comparison can tell — and the band compresses to a fraction.
 
-Values are codes ``round(θ / step)`` in uint16 (step 0.05°: error at most
-0.025°); ``NO_PAIR`` (65535) fills the band past the clip's end.
+Values are codes ``round(θ / step)`` in uint16, step 0.01° (error at most 0.005°;
+at 0.05° ties between neighbouring values moved or swapped weak state
+repetitions); ``NO_PAIR`` (65535) fills the band past the clip's end.
 """
 from __future__ import annotations
 
@@ -60,7 +61,7 @@ class SpectraParams:
     lag_bound: int = MAX_ANALYSIS_FRAMES     # analysis frames
     exact_lags: int = 240                    # analysis frames stored without ceiling
     far_ceiling_deg: float = 36.0
-    step_deg: float = 0.05
+    step_deg: float = 0.01
     coarse_cells_per_frame: int = 64
     coarse_max_side: int = 1024
 

@@ -136,8 +136,10 @@ def _in_memory_file() -> h5py.File:
     """A new HDF5 file in memory only. Files are built there and written out by
     :func:`write_file_bytes`, so HDF5 never writes to disk itself: with HDF5 2.0,
     closing a file whose writes failed (a full disk) crashes the process."""
+    # HDF5 1.10's object headers and chunk indexes: a single-chunk dataset needs no
+    # B-tree, which halves a short clip's file (85 -> 54 KB for CMU 09_06)
     return h5py.File(f"bmsdb-{uuid.uuid4().hex}.h5", "w", driver="core", backing_store=False,
-                     track_order=True)
+                     track_order=True, libver=("v110", "latest"))
 
 
 def _file_image(h5: h5py.File) -> bytes:
@@ -506,6 +508,12 @@ class ClipFile:
 
 def check_format_version(group, path) -> int:
     return check_version(FORMAT, group.attrs.get("format_version"), path, f"group {group.name}")
+
+
+def read_stored_spectra(path, verify: bool = True) -> StoredSpectra | None:
+    """The stored spectrum of the clip file at ``path`` (None when it has none)."""
+    with ClipFile(path) as f:
+        return f.read_spectra(verify=verify)
 
 
 def read_clip_file(path, verify: bool = True) -> Clip:

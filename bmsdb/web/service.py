@@ -357,6 +357,12 @@ class BrowserService:
         return found
 
     def _render(self, view: ClipView, view_kind: str, contrast: ContrastMap) -> Rendered:
+        if view.means is None:   # the clip file's stored coarse level, when it has one
+            from ..store.hdf5 import read_stored_spectra
+            with self._archive_lock:
+                stored = read_stored_spectra(self.archive.clip_path(view.name))
+            if stored is not None:
+                view.means, view.block = stored.coarse_spectra(), stored.block
         if view.means is None:
             with self.gate.hold():
                 view.means = block_mean_spectra(view.states, None, twins=view.twins,

@@ -20,7 +20,7 @@ def init(ctx: typer.Context,
              None, "--db", help="Catalogue database URL, e.g. postgresql://user@host/db "
                                 "(default: SQLite inside the archive folder)."),
          quaternions: str = typer.Option(
-             "float64", "--quaternions",
+             "none", "--quaternions",
              help=f"How clip files keep quaternions: {', '.join(QUATERNION_STORAGE)} "
                   "(none: recomputed exactly from the AMC values; smallest archive)."),
          json: bool = JSON_OPTION):

@@ -9,7 +9,8 @@ import typer
 
 from bmsdb.resolve import load_clip
 from bmsdb.errors import ParameterError
-from bmsdb.picture import DEFAULT_THETA_MAX, MAX_SIDE, clip_picture, spectra_picture
+from bmsdb.picture import (DEFAULT_THETA_MAX, MAX_SIDE, clip_picture, spectra_picture,
+                           stored_picture)
 from bmsdb.spectra import MAX_DIRECT_VALUES, clip_spectra
 
 from ..main import store_of
@@ -39,7 +40,26 @@ HELP = (
     "+ 3 KB per frame). --npz also writes the whole raw arrays Z and Zs (float64) with fps, "
     f"frames and the parameters; it refuses spectra of more than {MAX_DIRECT_VALUES:,} "
     "values per array (6000 × 6000 frames, 288 MB each): for longer clips use the PNG, or "
-    "bmsdb.spectra.spectrum_tiles from Python.")
+    "bmsdb.spectra.spectrum_tiles from Python.\n\n"
+    "An archive clip's picture is drawn from the spectrum stored in its clip file (paper "
+    "metric and joints, heading-free root; block means over the 30 fps analysis frames, "
+    "at most 1024 pixels a side) unless --recompute, --vs, --npz or other settings ask "
+    "for more; --annotate then reads the stored spectrum too.")
+
+
+def stored_spectra_of(ref: str, store):
+    """The stored spectrum of an archive clip named ``ref`` (None for a file, or a
+    clip file written before spectra were stored)."""
+    import os
+
+    if store is None or os.path.exists(ref):
+        return None
+    from bmsdb.archive import Archive
+    from bmsdb.store.hdf5 import read_stored_spectra
+    if not Archive.exists(store):
+        return None
+    with Archive.open(store) as archive:
+        return read_stored_spectra(archive.clip_path(ref))
 
 
 def register(app: typer.Typer) -> None:
@@ -71,15 +91,28 @@ def register(app: typer.Typer) -> None:
         annotate: bool = typer.Option(False, "--annotate",
                                       help="Mark the clip's motifs (triangle view): stripes, "
                                            "repeated states, and a timeline under the axis."),
+        recompute: bool = typer.Option(False, "--recompute",
+                                       help="Compute an archive clip's spectrum from its "
+                                            "states (every frame pair) instead of reading "
+                                            "the stored one."),
         json: bool = typer.Option(False, "--json", help="Print a JSON summary."),
     ):
         store = store_of(ctx)
         clip_a = load_clip(clip, asf=asf, fps=fps, store=store)
         clip_b = None if vs is None else load_clip(vs, asf=vs_asf, fps=fps, store=store)
         options = dict(metric=metric.value, joints=joints, root=root)
+        stored = None
+        if not (recompute or vs is not None or npz is not None or fps is not None):
+            stored = stored_spectra_of(clip, store)
+            made = None if stored is None else stored.params
+            if made is not None and (made.metric, made.joints, made.root) != tuple(options.values()):
+                stored = None
         if npz is not None:
             spectra = clip_spectra(clip_a, clip_b, **options)
             picture = spectra_picture(spectra, view=view.value, theta_max=theta_max)
+        elif stored is not None:
+            picture = stored_picture(stored, view=view.value, theta_max=theta_max,
+                                     clip=clip_a.name)
         else:
             picture = clip_picture(clip_a, clip_b, view=view.value, theta_max=theta_max,
                                    **options)
@@ -88,7 +121,7 @@ def register(app: typer.Typer) -> None:
             from bmsdb.picture import annotate_motifs
             if clip_b is not None:
                 raise ParameterError("--annotate marks one clip's motifs; leave out --vs")
-            picture = annotate_motifs(picture, analyse_clip(clip_a).findings)
+            picture = annotate_motifs(picture, analyse_clip(clip_a, spectra=stored).findings)
         picture.save(out)
         if npz is not None:
             spectra.save_npz(npz)
@@ -99,7 +132,8 @@ def register(app: typer.Typer) -> None:
                    "vs_fps": meta["vs_fps"] if vs else None,
                    "metric": meta["metric"], "joints": meta["joints"],
                    "root": meta["root"], "view": meta["view"],
-                   "frames_per_pixel": meta["block"], "contrast": meta["contrast_text"]}
+                   "frames_per_pixel": meta["block"], "contrast": meta["contrast_text"],
+                   "spectrum": "stored" if stored is not None else "computed"}
         if json:
             print_json(summary)
         else:
