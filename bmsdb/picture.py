@@ -403,7 +403,7 @@ def stored_picture(spectra, *, view: str = "square", theta_max: float = DEFAULT_
     z, zs = spectra.coarse_spectra()
     n = spectra.clip_frames
     title = (f"{clip}: Z red, Z* cyan; {p.metric} metric, {p.joints} joints "
-             f"({len(spectra.joint_names)}), root {p.root}; stored")
+             f"({len(spectra.joint_names)}), root {p.root}")
     info = {"clip": clip, "vs": None, "metric": p.metric, "joints": p.joints,
             "joint_names": list(spectra.joint_names), "root": p.root, "stored": True}
     return render_spectra(z, zs, view=view, fps=spectra.fps, block=spectra.block, frames=(n, n),

@@ -66,7 +66,7 @@ def test_catalogue_rows(filled):
     assert abs(walk["duration_s"] - 316 / 120) < 1e-6
     shown = filled.describe("07_01")
     assert shown["h5_path"] == "clips/07_01.h5" and len(shown["bones"]) == 31
-    assert len(shown["content_sha256"]) == 64 and shown["quaternions"] == "float64"
+    assert len(shown["content_sha256"]) == 64 and shown["quaternions"] == "none"
     assert shown["ingested_at"].endswith("+00:00")
 
 
@@ -202,7 +202,7 @@ def test_check_finds_and_repairs_what_is_safe(filled):
 def test_check_reports_damaged_files_and_leaves_them(filled):
     import h5py
     with h5py.File(filled.clip_path("07_01"), "r+") as h5:
-        h5["quaternions"][0, 0, 0] = 0.5
+        h5["motion/mantissa"][0, 0] += 1
     report = filled.check(repair=True)
     assert [(p.kind, p.clip, p.repaired) for p in report.problems] == [
         ("unreadable", "07_01", False)]

@@ -102,9 +102,9 @@ def flip_bit(path: Path, offset: int, bit: int = 3) -> None:
 def _damage(path: Path, how: str) -> None:
     if how == "truncated":
         path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
-    else:  # one bit of the quaternion data (inside its first gzip chunk)
+    else:  # one bit of the exact motion values (inside their first gzip chunk)
         with h5py.File(path, "r") as f:
-            chunk = f["quaternions"].id.get_chunk_info(0)
+            chunk = f["motion/mantissa"].id.get_chunk_info(0)
         flip_bit(path, chunk.byte_offset + chunk.size // 2)
 
 

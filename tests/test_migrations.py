@@ -110,9 +110,9 @@ def test_the_first_archive_still_opens_and_reads(tmp_path):
         derived = archive.get_derived("09_06", "example",
                                       {"made_by": "archive format 1", "step": 10})
         assert derived["frames"].tolist() == list(range(0, 141, 10))
-        # made before motifs and indexes existed: check says so, repair adds them
+        # made before motifs, indexes and stored spectra existed: check says so, repair adds them
         first = archive.check()
-        assert {p.kind for p in first.problems} == {"missing-motifs", "stale-index"}
-        assert all(p.kind in ("missing-motifs", "stale-index") for p in first.problems)
+        assert {p.kind for p in first.problems} == {"missing-motifs", "stale-index",
+                                                    "missing-spectra"}
         assert archive.check(repair=True).ok and archive.check().ok
     assert folder_digest(kept) == before

@@ -30,6 +30,7 @@ SHARED = ROOT.parent / "shared" / "mocap"
 BANDAI = SHARED / "bvh" / "bandai"
 PARAMS = spectra_params()
 TOLERANCE = PARAMS.max_error_deg + 1e-9
+COARSE_TOLERANCE = PARAMS.coarse_step_deg / 2 + 1e-9
 
 
 def shared(path: Path) -> Path:
@@ -97,8 +98,8 @@ def test_band_and_coarse_level_agree_with_a_direct_computation(clips, name):
     for k, spectrum in enumerate((z, zs)):
         means, highs = reference_blocks(spectrum, groups)
         got_mean = equivalent_angle(1.0 - stored.coarse_spectra()[k])
-        assert np.max(np.abs(got_mean - equivalent_angle(1.0 - means))) <= TOLERANCE
-        assert np.max(np.abs(minima[k] - equivalent_angle(1.0 - highs))) <= TOLERANCE
+        assert np.max(np.abs(got_mean - equivalent_angle(1.0 - means))) <= COARSE_TOLERANCE
+        assert np.max(np.abs(minima[k] - equivalent_angle(1.0 - highs))) <= COARSE_TOLERANCE
 
 
 def test_coarse_level_of_a_30_fps_take_is_block_mean_spectra(clips):
@@ -110,7 +111,7 @@ def test_coarse_level_of_a_30_fps_take_is_block_mean_spectra(clips):
     s = clip_states(clip)
     z, zs = block_mean_spectra(s.a, twins=s.twins, block=stored.block, dtype=np.float64)
     for got, want in zip(stored.coarse_spectra(), (z, zs)):
-        assert np.max(np.abs(equivalent_angle(1.0 - got) - equivalent_angle(1.0 - want))) <= TOLERANCE
+        assert np.max(np.abs(equivalent_angle(1.0 - got) - equivalent_angle(1.0 - want))) <= COARSE_TOLERANCE
     # the band's last lag, against the spectra at that lag
     lag = stored.width - 1
     qa, qb = s.a[:-lag], s.a[lag:]
@@ -154,7 +155,7 @@ def test_a_long_takes_stored_size_grows_linearly(clips, tmp_path):
         sizes[copies] = (take.frames, spectra_bytes, path.stat().st_size, text.stat().st_size)
     (n1, s1, f1, t1), (n2, s2, f2, t2) = sizes[8], sizes[16]
     assert n2 == 2 * n1
-    assert 1.8 < s2 / s1 < 2.2          # the band: M × W values; the coarse level: ~64·M cells
+    assert 1.8 < s2 / s1 < 2.2          # the band: M × W values; the coarse level: ~32·M cells
     assert 1.8 < f2 / f1 < 2.2
     assert f1 <= t1 and f2 <= t2        # and the file stays within its text
 
@@ -255,7 +256,7 @@ def test_the_stored_picture_is_the_coarse_level(archive_root):
     x0, y0 = meta["box"][:2]
     rgb = np.asarray(picture.image)[y0:y0 + meta["pixels"][0] * meta["scale"]:meta["scale"],
                                     x0:x0 + meta["pixels"][1] * meta["scale"]:meta["scale"]]
-    theta = decode_angles(stored.z_mean, PARAMS.step_deg)
+    theta = decode_angles(stored.z_mean, PARAMS.coarse_step_deg)
     expected = np.rint(np.clip(1.0 - theta / 30.0, 0, 1) * 255)
     assert np.max(np.abs(rgb[..., 0].astype(int) - expected)) <= 1
 
@@ -314,8 +315,8 @@ def test_the_format_2_archive_opens_queries_and_gains_spectra(tmp_path):
             assert np.array_equal(clip.quaternions, original.quaternions)
         walk = motif_query(archive, "path_repetition")
         assert {r["clip"] for r in walk} >= {"002_01"}
-        hits = phrase_query(archive, "002_01", 0, 120)
-        assert hits and hits[0].clip == "002_01" and hits[0].start < 60
+        hits = phrase_query(archive, "002_01", 0, 60)       # one second of the walk: the next stride
+        assert hits and hits[0].clip == "002_01" and 60 <= hits[0].start < 80
         assert clip_motifs(archive, "09_06")["motifs"]
         first = archive.check()
         assert {p.kind for p in first.problems} == {"missing-spectra"}

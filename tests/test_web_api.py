@@ -22,9 +22,10 @@ from PIL import Image
 
 from bmsdb.archive import Archive
 from bmsdb.motifs import MOTIFS, analyse_clip
-from bmsdb.picture import clip_picture
+from bmsdb.picture import stored_picture
 from bmsdb.retrieval import clip_motifs, clips_with_motif, phrase_query
 from bmsdb.spectra import anti_similarity, clip_states, equivalent_angle, similarity
+from bmsdb.store.hdf5 import read_stored_spectra
 from bmsdb.web import allowed_hosts_for, open_app
 from bmsdb.web.app import STATIC, create_app
 from bmsdb.web.cache import ByteBudgetLRU
@@ -147,7 +148,6 @@ def test_clip_record_and_skeleton(client):
 
 
 def test_spectrum_pictures_are_the_library_pictures(client, archive):
-    clip = archive.load_clip("07_01")
     for view in ("triangle", "square"):
         meta = get_json(client, f"/api/clips/07_01/spectrum?view={view}")
         r = client.get(f"/api/clips/07_01/spectrum.png?view={view}")
@@ -156,9 +156,11 @@ def test_spectrum_pictures_are_the_library_pictures(client, archive):
         assert image.size == (meta["width"], meta["height"])
         x0, y0, x1, y1 = meta["box"]
         assert 0 < x0 < x1 <= meta["width"] and 0 < y0 < y1 <= meta["height"]
-        assert meta["block"] == 1 and meta["frames"] == 316 and meta["view"] == view
+        # drawn from the clip file's stored coarse level
+        stored = read_stored_spectra(archive.clip_path("07_01"))
+        assert meta["block"] == stored.block and meta["frames"] == 316 and meta["view"] == view
         assert json.loads(image.text["bmsdb"])["box"] == meta["box"]
-        expected = clip_picture(clip, view=view)
+        expected = stored_picture(stored, view=view, clip="07_01")
         assert np.array_equal(np.asarray(image.convert("RGB")), np.asarray(expected.image))
 
 

@@ -15,7 +15,8 @@ frames are :func:`bmsdb.motifs.analysis_frames`, M of them):
   Z* over the analysis frames in each pair of blocks (stored as the angle of that
   mean) and the least angle in it (so a stripe one frame wide survives): at most
   1024 × 1024, and no more than about ``coarse_cells_per_frame`` · M cells, so it
-  too stays in proportion to the clip.
+  too stays in proportion to the clip; its step is 0.1° (error at most 0.05°, under
+  half a brightness level of a picture with θ_max = 30°).
 
 Why these bounds (:func:`spectra_params`): motif analysis cuts a take into windows
 of ``MAX_ANALYSIS_FRAMES`` (1800) analysis frames and looks at every pair inside
@@ -62,7 +63,8 @@ class SpectraParams:
     exact_lags: int = 240                    # analysis frames stored without ceiling
     far_ceiling_deg: float = 36.0
     step_deg: float = 0.01
-    coarse_cells_per_frame: int = 64
+    coarse_step_deg: float = 0.1             # pictures: a brightness level is 0.12° at 30°
+    coarse_cells_per_frame: int = 32
     coarse_max_side: int = 1024
 
     @property
@@ -178,13 +180,14 @@ class StoredSpectra:
     # ---- for pictures -----------------------------------------------------------
     def coarse_spectra(self) -> tuple[np.ndarray, np.ndarray]:
         """Block means of Z and Z* as spectrum values (1 − D): two (P, P) float64."""
-        return tuple(1.0 - distance_from_angle(decode_angles(c, self.params.step_deg),
+        return tuple(1.0 - distance_from_angle(decode_angles(c, self.params.coarse_step_deg),
                                                self.params.metric)
                      for c in (self.z_mean, self.zs_mean))
 
     def coarse_minima_deg(self) -> tuple[np.ndarray, np.ndarray]:
         """The least angle of Z and of Z* in each block, degrees: two (P, P)."""
-        return tuple(decode_angles(c, self.params.step_deg) for c in (self.z_min, self.zs_min))
+        return tuple(decode_angles(c, self.params.coarse_step_deg)
+                     for c in (self.z_min, self.zs_min))
 
     def band_angles(self) -> tuple[np.ndarray, np.ndarray]:
         """The band as angles in degrees (NaN past the end): two (M, W) float64."""
@@ -250,10 +253,9 @@ def coarse_codes(q, twins, groups: np.ndarray, params: SpectraParams, tile: int 
                                       c_starts, axis=1)
             high[np.ix_(rb, cb)] = np.maximum(high[np.ix_(rb, cb)], top)
     pairs = counts[:, None] * counts[None, :]
-    means = [encode_angles(equivalent_angle(1.0 - s / pairs, params.metric), params.step_deg)
-             for s in sums]
-    minima = [encode_angles(equivalent_angle(1.0 - h, params.metric), params.step_deg)
-              for h in highs]
+    step = params.coarse_step_deg
+    means = [encode_angles(equivalent_angle(1.0 - s / pairs, params.metric), step) for s in sums]
+    minima = [encode_angles(equivalent_angle(1.0 - h, params.metric), step) for h in highs]
     return means[0], means[1], minima[0], minima[1]
 
 
@@ -298,6 +300,7 @@ def spectra_difference_deg(a: StoredSpectra, b: StoredSpectra) -> float:
             continue
         if not np.array_equal(x == NO_PAIR, y == NO_PAIR):
             return math.inf
+        step = a.params.step_deg if name.startswith("band") else a.params.coarse_step_deg
         d = np.abs(x.astype(np.int64) - y.astype(np.int64))[x != NO_PAIR]
-        worst = max(worst, float(d.max(initial=0)) * a.params.step_deg)
+        worst = max(worst, float(d.max(initial=0)) * step)
     return worst

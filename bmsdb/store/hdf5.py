@@ -30,11 +30,13 @@ Layout, ``format_version`` 3 (every group carries its own ``format_version``)::
                           joint_names (JSON), params (JSON: every SpectraParams
                           field), fps, clip_frames, analysis_frames (M), rate, width
                           (W), block, angle ("theta = 2*arccos(1 - D), degrees"),
-                          step_deg, max_error_deg, no_pair (65535), codes_sha256
+                          step_deg (band), max_error_deg, coarse_step_deg, no_pair
+                          (65535), codes_sha256
         frames (M,) int32              the analysis frames, indices of clip frames
-        band/z, band/zs (M, W) uint16  round(theta/step) of Z[i, i+k], Z*[i, i+k]
+        band/z, band/zs (M, W) uint16  round(theta/step_deg) of Z[i, i+k], Z*[i, i+k]
         coarse/z_mean, coarse/zs_mean (P, P) uint16   angle of the block mean of Z, Z*
         coarse/z_min, coarse/zs_min (P, P) uint16     least angle in the block
+                                       (coarse codes in steps of coarse_step_deg)
 
 Version 2 has no /spectra (``check --repair`` adds one without touching the rest;
 the root keeps its version, and /spectra says its own). Version 1 (bmsdb 0.1,
@@ -204,7 +206,8 @@ def _write_spectra(h5: h5py.Group, spectra: StoredSpectra) -> None:
         "width": spectra.width, "block": spectra.block,
         "angle": "theta = 2*arccos(1 - D), degrees" if p.metric == "paper"
                  else "theta = 2*arcsin(sqrt(D)), degrees",
-        "step_deg": p.step_deg, "max_error_deg": p.max_error_deg, "no_pair": int(NO_PAIR),
+        "step_deg": p.step_deg, "max_error_deg": p.max_error_deg,
+        "coarse_step_deg": p.coarse_step_deg, "no_pair": int(NO_PAIR),
         "codes_sha256": spectra_sha256(spectra)})
     for name, array in spectra.arrays().items():
         where, _, leaf = name.rpartition("/")

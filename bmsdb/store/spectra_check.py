@@ -52,10 +52,10 @@ def _inspect(archive, path, row, recompute: bool):
     except (BmsdbError, OSError):
         return None, None                  # the clip itself is unreadable: reported elsewhere
     worst = spectra_difference_deg(stored, computed)
-    if worst <= stored.params.step_deg:    # a code either way where a value sits on an edge
+    if worst <= stored.params.coarse_step_deg:   # a code either way where a value sits on an edge
         return None, computed
     return ("stale-spectra", f"the stored spectrum differs from the states' by up to "
-            f"{worst:.3g}° (allowed {stored.params.step_deg:g}°)"), computed
+            f"{worst:.3g}° (allowed {stored.params.coarse_step_deg:g}°)"), computed
 
 
 def check_stored_spectra(archive, rows: list, report: CheckReport, repair: bool,
@@ -64,10 +64,11 @@ def check_stored_spectra(archive, rows: list, report: CheckReport, repair: bool,
     with ``repair`` (the caller holds the archive's write and derived locks),
     compute each one anew from the clip's states and store it."""
     chosen = {row.id for row in sample_rows(rows, sample)}
+    reported = {p.path for p in report.problems}   # a missing or unreadable file, said once
     for row in rows:
         path = archive.folder.path_of(row.h5_path)
-        if not path.is_file():
-            continue                       # check_archive reports the missing file
+        if row.h5_path in reported or not path.is_file():
+            continue
         found, computed = _inspect(archive, path, row, row.id in chosen)
         if found is None:
             continue
