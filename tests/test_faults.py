@@ -102,9 +102,9 @@ def flip_bit(path: Path, offset: int, bit: int = 3) -> None:
 def _damage(path: Path, how: str) -> None:
     if how == "truncated":
         path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
-    else:  # one bit of the exact motion values (inside their first gzip chunk)
+    else:  # one bit of the root translation (inside its first gzip chunk)
         with h5py.File(path, "r") as f:
-            chunk = f["motion/mantissa"].id.get_chunk_info(0)
+            chunk = f["translation"].id.get_chunk_info(0)
         flip_bit(path, chunk.byte_offset + chunk.size // 2)
 
 
@@ -244,7 +244,9 @@ def full_disk_sweep(base: Path, work: Path) -> dict[int, str]:
     A failed ingest must leave the archive as it was (before and after check
     --repair); one that succeeded must have the clip, bit-identical, with at
     most the index (a cache) to rebuild. Returns {limit: stage it failed at}."""
-    clip = _short_clip(work / "in")
+    # 60 frames: a clip file (~42 KB) larger than SQLite's 32 KB shared-memory file,
+    # so a limit can fail the clip file after the catalogue opened, yet under the index
+    clip = _short_clip(work / "in", frames=60)
     reference = bmsdb.read_clip(clip)
     scratch = work / "scratch"
     shutil.copytree(base, scratch)
@@ -393,14 +395,14 @@ def test_newer_format_versions_are_refused_saying_so(base, tmp_path):
     # one group of one clip file: that clip is refused, the archive still works
     store = fresh("newer-clip")
     with h5py.File(store / "clips" / "09_06.h5", "r+") as f:
-        f["motion"].attrs["format_version"] = 2
+        f["motion"].attrs["format_version"] = 4
     for args in (["show", "09_06"], ["export", "09_06", "-o", tmp_path / "x.amc"],
                  ["info", "09_06"], ["query", "phrase", "09_06", "--start", "0", "--end", "30"]):
         assert_clear_error(*cli("--store", store, *args)[::2],
-                           "09_06.h5", "/motion has format_version 2", "upgrade bmsdb")
+                           "09_06.h5", "/motion has format_version 4", "upgrade bmsdb")
     code, out, _ = cli("--store", store, "check", "--repair", "--json")
     [problem] = json.loads(out)["problems"]
-    assert code == 4 and problem["clip"] == "09_06" and "format_version 2" in problem["detail"]
+    assert code == 4 and problem["clip"] == "09_06" and "format_version 4" in problem["detail"]
     assert problem["action"] is None and (store / "clips" / "09_06.h5").exists()
     assert cli("--store", store, "show", "07_01")[0] == 0
 

@@ -548,42 +548,39 @@ def put_derived(path, temp_path, kind: str, params: dict, arrays: dict) -> None:
     kind = _check_kind(kind)
     key = derived_key(params)
     arrays = _check_arrays(arrays)
-    path, temp_path = os.fspath(path), os.fspath(temp_path)
-    with ClipFile(path) as source:  # checks the versions before anything is written
-        try:
-            with _in_memory_file() as out:
-                _copy_except(source._h5, out, skip=f"/derived/{kind}/{key}")
-                entry = out.require_group(f"derived/{kind}").create_group(key)
-                out[f"derived/{kind}"].attrs["format_version"] = FORMAT_VERSION
-                entry.attrs.update({"format_version": FORMAT_VERSION, "kind": kind,
-                                    "params": canonical_params(params)})
-                for name, array in arrays.items():
-                    _dataset(entry, name, array)
-                image = _file_image(out)
-            write_file_bytes(temp_path, image)
-        except OSError as exc:
-            _unlink(temp_path)
-            raise StoreError(f"cannot write derived data: {exc}", file=path) from None
-        except BaseException:
-            _unlink(temp_path)
-            raise
-    publish(temp_path, path)
+
+    def add(out: h5py.File) -> None:
+        entry = out.require_group(f"derived/{kind}").create_group(key)
+        out[f"derived/{kind}"].attrs["format_version"] = FORMAT_VERSION
+        entry.attrs.update({"format_version": FORMAT_VERSION, "kind": kind,
+                            "params": canonical_params(params)})
+        for name, array in arrays.items():
+            _dataset(entry, name, array)
+
+    _rewrite(path, temp_path, f"/derived/{kind}/{key}", add, "derived data")
 
 
 def put_spectra(path, temp_path, spectra: StoredSpectra) -> None:
     """Store ``spectra`` as the clip file's ``/spectra``, replacing what is there
     (copy on write, as :func:`put_derived`; the caller serializes writers)."""
+    _rewrite(path, temp_path, "/spectra", lambda out: _write_spectra(out, spectra),
+             "the stored spectrum")
+
+
+def _rewrite(path, temp_path, skip: str, add, what: str) -> None:
+    """Copy on write: the clip file at ``path`` without ``skip``, plus what
+    ``add(out)`` writes, built at ``temp_path`` and renamed over it."""
     path, temp_path = os.fspath(path), os.fspath(temp_path)
-    with ClipFile(path) as source:
+    with ClipFile(path) as source:  # checks the versions before anything is written
         try:
             with _in_memory_file() as out:
-                _copy_except(source._h5, out, skip="/spectra")
-                _write_spectra(out, spectra)
+                _copy_except(source._h5, out, skip=skip)
+                add(out)
                 image = _file_image(out)
             write_file_bytes(temp_path, image)
         except OSError as exc:
             _unlink(temp_path)
-            raise StoreError(f"cannot write the stored spectrum: {exc}", file=path) from None
+            raise StoreError(f"cannot write {what}: {exc}", file=path) from None
         except BaseException:
             _unlink(temp_path)
             raise

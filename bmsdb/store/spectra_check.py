@@ -64,7 +64,8 @@ def check_stored_spectra(archive, rows: list, report: CheckReport, repair: bool,
     with ``repair`` (the caller holds the archive's write and derived locks),
     compute each one anew from the clip's states and store it."""
     chosen = {row.id for row in sample_rows(rows, sample)}
-    reported = {p.path for p in report.problems}   # a missing or unreadable file, said once
+    reported = {p.path for p in report.problems   # a missing or unreadable file, said once
+                if p.kind in ("missing-file", "unreadable", "mismatch")}
     for row in rows:
         path = archive.folder.path_of(row.h5_path)
         if row.h5_path in reported or not path.is_file():
