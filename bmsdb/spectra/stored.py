@@ -39,6 +39,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..errors import ParameterError
+from ..segmentation import SegmentParams
 from ..motifs import MAX_ANALYSIS_FRAMES, MotifParams, analysis_frames
 from .matrices import bilateral_spectra, spectrum_tiles
 from .metrics import distance_from_angle, equivalent_angle
@@ -82,7 +83,9 @@ def spectra_params(motif_params: MotifParams | None = None) -> SpectraParams:
     largest threshold compared at long lags."""
     p = motif_params or MotifParams()
     fps = p.analysis_fps
-    averaged_s = max(p.segment_kernel_s, p.anti_phase_window_s, p.min_still_s, 2.0)
+    # the widest novelty kernel of the segmentation, the longest anti-phase scan
+    averaged_s = max(max(SegmentParams().kernels_s), p.anti_phase_max_window_s,
+                     p.min_still_s, 2.0)
     exact = int(math.ceil(averaged_s * fps)) + int(math.ceil(fps / 10.0)) + 1
     smoothing = max(1, int(round(p.smooth_s * fps)))
     ceiling = smoothing * max(p.path_deg, p.reflected_path_deg, p.state_deg)
