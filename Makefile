@@ -1,12 +1,13 @@
 # make demo: set up .venv, then run the main job on the bundled fixtures.
-# make test: set up .venv, then run the whole test suite.
+# make test: set up .venv, then run the test suite but the long sweeps (marked slow).
+# make test-all: the whole suite, long sweeps included.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DEMO := demo-out
 
-.PHONY: demo test bench setup clean
+.PHONY: demo test test-all bench setup clean
 
 $(STAMP): pyproject.toml setup.py
 	$(PYTHON) -m venv $(VENV)
@@ -20,6 +21,9 @@ demo: $(STAMP)
 	@bash bench/demo.sh $(BIN) $(DEMO)
 
 test: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow" $(PYTEST_ARGS)
+
+test-all: $(STAMP)
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
 
 # Every benchmark, one after another (the phrase-query one builds a 1M-frame archive).

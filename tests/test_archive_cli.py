@@ -155,6 +155,7 @@ def test_check_exit_codes_and_repair_output(cli, store, tmp_path):
     assert cli("--store", store, "check")[0] == 0
 
 
+@pytest.mark.slow
 def test_all_shared_clips_ingest_with_the_cmu_index(tmp_path, shared_cmu):
     store = tmp_path / "archive"
     run_cli("init", store=store, check=True)

@@ -21,7 +21,8 @@ commits (deterministic kill points, through a small wrapper that counts those
 calls), which the random moments reach only by luck.
 
 ``BMSDB_CRASH_SEED`` and ``BMSDB_CRASH_KILLS`` change the seed and the number
-of kills (``bench/reliability.py`` runs more).
+of kills of the slow sweep (``make test-all``; ``bench/reliability.py`` runs more);
+``make test`` kills 10 times.
 """
 from __future__ import annotations
 
@@ -36,6 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import bmsdb
 from bmsdb.archive import Archive
@@ -347,17 +349,22 @@ def crash_loop(workdir: Path, kills: int = KILLS, seed: int = SEED, max_clips: i
     return stats
 
 
-def test_commands_killed_at_random_moments_leave_a_repairable_whole_archive(tmp_path):
-    stats = crash_loop(tmp_path, log=print if os.environ.get("BMSDB_CRASH_LOG") else None)
-    print(f"crash survival (seed {SEED}): {stats}")
-    assert stats.total_kills >= KILLS
+#: make test kills 10 times; the whole sweep (KILLS) is slow: make test-all, and
+#: bench/reliability.py with more.
+@pytest.mark.parametrize("kills", [10, pytest.param(KILLS, marks=pytest.mark.slow)],
+                         ids=lambda n: f"{n}-kills")
+def test_commands_killed_at_random_moments_leave_a_repairable_whole_archive(tmp_path, kills):
+    stats = crash_loop(tmp_path, kills=kills,
+                       log=print if os.environ.get("BMSDB_CRASH_LOG") else None)
+    print(f"crash survival (seed {SEED}, {kills} kills): {stats}")
+    assert stats.total_kills >= kills
     # each kind of command was killed, and each also ran to its end
-    assert all(stats.kills[k] >= max(1, KILLS // 10) for k in stats.kills), stats
+    assert all(stats.kills[k] >= max(1, kills // 10) for k in stats.kills), stats
     assert all(stats.finished[k] >= 1 for k in stats.finished), stats
     # kills landed after the commands had changed something (where exactly, and
     # which repairs that needs, depends on timing; the kill-point test below
     # reaches each kind of repair for certain)
-    assert stats.mid_work >= max(1, KILLS // 10), stats
+    assert stats.mid_work >= max(1, kills // 10), stats
 
 
 # ---- every kill point, deterministically ------------------------------------------

@@ -284,6 +284,7 @@ def full_disk_sweep(base: Path, work: Path) -> dict[int, str]:
     return stages
 
 
+@pytest.mark.slow
 def test_a_full_disk_at_each_stage_of_an_ingest_leaves_the_archive_as_it_was(base, tmp_path):
     stages = full_disk_sweep(base, tmp_path)
     first = {}

@@ -189,6 +189,7 @@ def test_pathological_inputs_are_refused_quickly_and_in_bounded_memory():
         assert peak < 40 * len(data) + 50_000_000, (name, peak, len(data))
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.data())
 def test_random_edits_of_a_real_amc(data):
