@@ -5,13 +5,15 @@ side with ``python -c pass`` (the interpreter's own start), warm disk.
 
 Each command runs --warmup times unmeasured, then --runs times, one after the
 other; prints the median and 90th percentile of each and how much each adds to
-``python -c pass`` (the goal: within 0.3 s). ``ls`` lists an archive of the
-bundled fixtures made in a temporary folder.
+``python -c pass`` (the goal: within 0.3 s), in wall-clock seconds and in CPU
+seconds (user + system, which other jobs on the machine disturb less). ``ls``
+lists an archive of the bundled fixtures made in a temporary folder.
 """
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -26,17 +28,25 @@ SCRIPT = Path(sys.executable).parent / "bmsdb"
 BMSDB = [os.fspath(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "bmsdb_cli"]
 
 
-def seconds_of(argv: list[str]) -> float:
-    started = time.perf_counter()
+def cpu_seconds() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def seconds_of(argv: list[str]) -> tuple[float, float]:
+    """(wall-clock, CPU) seconds of one run."""
+    started, cpu = time.perf_counter(), cpu_seconds()
     subprocess.run(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                    check=True)
-    return time.perf_counter() - started
+    return time.perf_counter() - started, cpu_seconds() - cpu
 
 
-def measure(argv: list[str], runs: int, warmup: int) -> list[float]:
+def measure(argv: list[str], runs: int, warmup: int) -> tuple[list[float], list[float]]:
+    """Sorted wall-clock and sorted CPU seconds of ``runs`` runs."""
     for _ in range(warmup):
         seconds_of(argv)
-    return sorted(seconds_of(argv) for _ in range(runs))
+    wall, cpu = zip(*(seconds_of(argv) for _ in range(runs)))
+    return sorted(wall), sorted(cpu)
 
 
 def p90(values: list[float]) -> float:
@@ -67,14 +77,16 @@ def main() -> None:
             "bmsdb ls": BMSDB + ["--store", os.fspath(store), "ls"],
         }
         results = {name: measure(argv, args.runs, args.warmup) for name, argv in cases.items()}
-    base = statistics.median(results["python -c pass"])
+    base = [statistics.median(v) for v in results["python -c pass"]]
     print(f"CLI start-up, {args.runs} runs each after {args.warmup} warm-up runs "
           f"({os.cpu_count()} cores, load {os.getloadavg()[0]:.2f}):")
-    print(f"{'command':<24}{'median s':>10}{'p90 s':>9}{'+ over python':>15}")
-    for name, values in results.items():
-        median = statistics.median(values)
-        extra = "" if name == "python -c pass" else f"{median - base:+.3f}"
-        print(f"{name:<24}{median:>10.3f}{p90(values):>9.3f}{extra:>15}")
+    print(f"{'command':<24}{'median s':>10}{'p90 s':>9}{'+ python':>10}"
+          f"{'CPU s':>9}{'+ python':>10}")
+    for name, (wall, cpu) in results.items():
+        extra = ["", ""] if name == "python -c pass" else \
+            [f"{statistics.median(v) - b:+.3f}" for v, b in zip((wall, cpu), base)]
+        print(f"{name:<24}{statistics.median(wall):>10.3f}{p90(wall):>9.3f}{extra[0]:>10}"
+              f"{statistics.median(cpu):>9.3f}{extra[1]:>10}")
 
 
 if __name__ == "__main__":
