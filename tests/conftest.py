@@ -9,6 +9,17 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = ROOT / "fixtures" / "cmu"
 SHARED_CMU = Path(os.environ.get("BMSDB_SHARED_CMU", ROOT.parent / "shared" / "mocap" / "cmu"))
+#: The joint sets of CMU skeletons by bone name, as bmsdb had them before joint
+#: sets were defined by role (what the roles must give back on CMU).
+CMU_JOINT_SETS = {
+    "paper": ("root", "lowerback", "upperback", "thorax", "lowerneck", "upperneck",
+              "head", "lfemur", "rfemur", "ltibia", "rtibia", "lhumerus", "rhumerus",
+              "lradius", "rradius"),
+    "spine": ("lowerback", "upperback", "thorax", "lowerneck", "upperneck", "head"),
+    "legs": ("lfemur", "ltibia", "lfoot", "ltoes", "rfemur", "rtibia", "rfoot", "rtoes"),
+    "arms": ("lclavicle", "lhumerus", "lradius", "lwrist", "lhand", "lfingers", "lthumb",
+             "rclavicle", "rhumerus", "rradius", "rwrist", "rhand", "rfingers", "rthumb"),
+}
 LEVEL_WALKS = ("02_01", "02_02", "05_01", "07_01", "07_02", "07_04", "07_05")
 
 

@@ -175,14 +175,6 @@ def test_any_dof_order_follows_the_general_path():
 def test_cmu_joint_sets_by_role_are_the_bone_sets_of_before(walk):
     """Joint sets are defined by role now; on a CMU skeleton they are exactly the
     bone-name sets bmsdb had before."""
-    before = {
-        "paper": ("root", "lowerback", "upperback", "thorax", "lowerneck", "upperneck",
-                  "head", "lfemur", "rfemur", "ltibia", "rtibia", "lhumerus", "rhumerus",
-                  "lradius", "rradius"),
-        "spine": ("lowerback", "upperback", "thorax", "lowerneck", "upperneck", "head"),
-        "legs": ("lfemur", "ltibia", "lfoot", "ltoes", "rfemur", "rtibia", "rfoot", "rtoes"),
-        "arms": ("lclavicle", "lhumerus", "lradius", "lwrist", "lhand", "lfingers", "lthumb",
-                 "rclavicle", "rhumerus", "rradius", "rwrist", "rhand", "rfingers", "rthumb"),
-    }
+    from conftest import CMU_JOINT_SETS as before
     for name, bones in before.items():
         assert walk.skeleton.joint_set(name) == bones

@@ -14,18 +14,7 @@ import bmsdb
 import naive_mirror as nm
 from bmsdb import rig
 from bmsdb.errors import ParameterError, ParseError, SkeletonError
-#: The joint sets of CMU skeletons by bone name, as bmsdb had them before joint
-#: sets were defined by role (what the roles must give back on CMU).
-CMU_JOINT_SETS = {
-    "paper": ("root", "lowerback", "upperback", "thorax", "lowerneck", "upperneck",
-              "head", "lfemur", "rfemur", "ltibia", "rtibia", "lhumerus", "rhumerus",
-              "lradius", "rradius"),
-    "spine": ("lowerback", "upperback", "thorax", "lowerneck", "upperneck", "head"),
-    "legs": ("lfemur", "ltibia", "lfoot", "ltoes", "rfemur", "rtibia", "rfoot", "rtoes"),
-    "arms": ("lclavicle", "lhumerus", "lradius", "lwrist", "lhand", "lfingers", "lthumb",
-             "rclavicle", "rhumerus", "rradius", "rwrist", "rhand", "rfingers", "rthumb"),
-}
-from conftest import FIXTURES, ROOT, SHARED_CMU
+from conftest import CMU_JOINT_SETS, FIXTURES, ROOT, SHARED_CMU
 
 SHARED_BVH = Path(os.environ.get("BMSDB_SHARED_BVH", ROOT.parent / "shared" / "mocap" / "bvh"))
 BANDAI = sorted((SHARED_BVH / "bandai").glob("*.bvh"))
