@@ -414,7 +414,7 @@ def test_newer_format_versions_are_refused_saying_so(base, tmp_path):
     for args in (["query", "phrase", "07_01", "--start", "0", "--end", "60"],
                  ["index", "status"], ["check"], ["check", "--repair"]):
         assert_clear_error(*cli("--store", store, *args)[::2],
-                           "pose.json", "format version 2 is newer", "upgrade bmsdb")
+                           "pose.json", "format_version 2", "upgrade bmsdb")  # one check, one wording
     assert json.loads((store / "index" / "pose.json").read_text())["format_version"] == 2
     assert cli("--store", store, "ls")[0] == 0
 
@@ -423,7 +423,7 @@ def test_newer_format_versions_are_refused_saying_so(base, tmp_path):
     path = store / "index" / "descriptors-clips.json"
     path.write_text(json.dumps({**json.loads(path.read_text()), "format_version": 2}))
     assert_clear_error(*cli("--store", store, "query", "like", "07_01")[::2],
-                       "descriptors-clips.json", "format 2 is newer")
+                       "descriptors-clips.json", "format_version 2", "upgrade bmsdb")
     store = fresh("newer-schema")
     with contextlib.closing(sqlite3.connect(store / "catalogue.sqlite")) as conn:
         conn.execute("UPDATE alembic_version SET version_num = 'ffff9999'")

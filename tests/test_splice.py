@@ -210,15 +210,21 @@ def skeleton_without(tmp_path, bone: str):
     return tmp_path / "07_01.amc"
 
 
-def test_clips_with_different_bones_are_refused(tmp_path, walk):
+def test_clips_with_different_bones_splice_on_the_common_footing(tmp_path, walk):
+    """Two skeletons (here one lacking a thumb) compare where their segments point
+    (bmsdb.poses): the same walk joins itself at the same instants; one motion
+    on one skeleton (a motion graph's walk) still needs the same bones."""
+    from bmsdb.splice import check_compatible
     path = skeleton_without(tmp_path, "lthumb")
     lacking = bmsdb.read_clip(path)
     assert "lthumb" not in lacking.skeleton.names and len(lacking.skeleton.names) == 30
+    found = clip_splice_points(walk, lacking, top=20)
+    same = [t for t in found if t.from_frame == t.to_frame]
+    assert same and min(t.distance_deg for t in same) < 1e-3, found[:5]
     with pytest.raises(SkeletonError, match="lthumb"):
-        clip_splice_points(walk, lacking)
+        check_compatible(walk, lacking)
     done = run("splice", FIXTURES / "07_01.amc", path)
-    assert done.returncode == 2 and "Traceback" not in done.stderr
-    assert "different skeletons" in done.stderr and "lthumb" in done.stderr
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
 
 
 def test_other_frame_rates_and_bad_parameters_are_refused(walk, dance):

@@ -439,7 +439,7 @@ class BrowserService:
     def _render(self, view: ClipView, view_kind: str, contrast: ContrastMap) -> Rendered:
         if view.means is None:   # the clip file's stored coarse level, when it has one
             from ..store.hdf5 import read_stored_spectra
-            with self._archive_lock:
+            with self._building.lock(("spectra", view.name)):  # h5py serialises its own calls
                 stored = read_stored_spectra(self.archive.clip_path(view.name))
             if stored is not None:
                 view.means, view.block = stored.coarse_spectra(), stored.block
