@@ -166,7 +166,9 @@ def test_clip_page_spectrum_poses_query_and_cross(browser, site):
     browser.execute_script("arguments[0].scrollIntoView({block: 'center'})", sq)
     x, y = spectrum_point(browser, "sq", 250, 90)
     pointer_at(browser, sq, x, y)
-    wait_for(browser, "page.pair && page.pair.fig === page.figures.sq && Math.abs(page.pair.i - 250) <= 1",
+    # within one pixel's block of frames (pictures come from the stored coarse level)
+    wait_for(browser, "page.pair && page.pair.fig === page.figures.sq && "
+             "Math.abs(page.pair.i - 250) <= Math.max(1, page.figures.sq.meta.block)",
              what="square hover")
     browser.execute_script("window.scrollTo(0, 0)")
     shot(browser, "web-clip-poses")
