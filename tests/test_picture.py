@@ -137,7 +137,10 @@ def test_long_clip_picture_stays_in_bounded_memory():
     n, j = q.shape[:2]
     assert n >= 10_000
     bound = 40e6 + 200 * j * n          # the bound stated in bmsdb.picture
-    states_picture(q[:500], twins=twins, fps=120.0)  # compile outside the measurement
+    # compile outside the measurement: every kernel the long path uses (block
+    # means over tiles, both metrics), on a prefix just long enough to take it
+    for metric in ("paper", "chordal"):
+        states_picture(q[:2100], twins=twins, fps=120.0, metric=metric)
     for metric in ("paper", "chordal"):
         tracemalloc.start()
         try:
