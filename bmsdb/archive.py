@@ -633,11 +633,15 @@ class Archive:
         check_stored_spectra(self, rows, report, repair)
         self._check_index_debris(report, repair)
         state = maintenance.health(self.index_folder, self.catalogue)
-        if rows and state["stale"]:
+        damaged = state["exists"] and state["stale"] and "damaged" in (state["reason"] or "")
+        if state["stale"] and (rows or damaged):
             problem = Problem("stale-index", os.fspath(self.index_folder), state["reason"])
-            if repair:
+            if repair and rows:
                 self.rebuild_index()
                 problem.action = "rebuilt the index"
+            elif repair:  # no clips left (a killed rm of the last one): no index to keep
+                maintenance.remove_index(self.index_folder)
+                problem.action = "removed the damaged index of an archive without clips"
             report.problems.append(problem)
         return report
 

@@ -15,6 +15,7 @@ from bmsdb.resolve import load_clip
 from bmsdb.errors import FormatVersionError, NotFoundError, ParameterError, StoreError
 from bmsdb.store import migrate
 from bmsdb.store.models import Clip as ClipRow
+from conftest import FIXTURES
 from test_archive_support import (FIXTURE_CLIPS, SHEET, copy_fixtures, db_url,  # noqa: F401
                                   distinct_copies, folder_digest, pg_url, same_bits)
 
@@ -281,3 +282,21 @@ def test_init_is_idempotent_and_records_its_settings(tmp_path):
     with pytest.raises(StoreError):
         Archive.init(root, db_url="postgresql://nobody@127.0.0.1:1/none")
     assert json.loads((root / "archive.json").read_text())["catalogue"] is None
+
+
+def test_a_torn_index_of_an_archive_without_clips_is_repaired(tmp_path):
+    """A killed `rm` of the last clip can leave index files that disagree while no
+    clip is left: check reports it, repair removes the index, status answers."""
+    import numpy as np
+    with Archive.init(tmp_path / "a") as archive:
+        assert archive.ingest([FIXTURES / "09_06.amc"]).ok
+        archive.remove("09_06")
+        folder = archive.index_folder
+        states = np.load(folder / "pose-states.npy")
+        np.save(folder / "pose-states.npy", np.zeros((states.shape[0] + 3,) + states.shape[1:],
+                                                     states.dtype))
+        found = archive.check()
+        assert [p.kind for p in found.problems] == ["stale-index"], found.problems
+        repaired = archive.check(repair=True)
+        assert repaired.problems[0].action and archive.check().ok
+        assert archive.index_status()["exists"] is False

@@ -69,6 +69,15 @@ def index_temp_files(folder: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if ".tmp-" in p.name)
 
 
+def remove_index(folder: Path) -> None:
+    """Delete every index file (under the lock): what an archive without clips
+    keeps of a damaged index."""
+    with index_lock(folder):
+        for path in folder.iterdir():
+            if path.name.startswith(("pose", "descriptors-")):
+                path.unlink(missing_ok=True)
+
+
 def descriptor_indexes(folder: Path) -> dict[str, DescriptorIndex]:
     return {kind: DescriptorIndex.open(folder, kind, DESCRIPTOR_SIZE) for kind in DESCRIPTOR_KINDS}
 
