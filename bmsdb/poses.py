@@ -26,19 +26,16 @@ on joint rotations, and the mirror is the same rule: twins swapped,
 a limb about its own axis is not seen; Y is up. A slot whose roles a rig lacks
 is the identity in every frame.
 
-:func:`role_states` gives the rotations footing instead (the paper's joint set
-by role), for spectra within one rig.
+Within one rig, spectra use the joint rotations themselves (``clip.states``).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import forward_kinematics, joint_centres, states
+from .kinematics import forward_kinematics, joint_centres
 from .rotations import (canonical_sign, heading_twist, matrix_to_quaternion,
                         quaternion_conjugate, quaternion_to_matrix, remove_heading)
 from .motifs import analysis_frames
-from .rig import ROLE_BY_NAME
-from .skeleton import ROLE_JOINT_SETS
 
 ANALYSIS_FPS = 30.0
 #: (slot, from role, to role); the pelvis and chest are frames, the rest directions
@@ -68,26 +65,6 @@ def _slot_twin(slot: str) -> str:
 SLOT_TWINS = np.array([POSE_SLOTS.index(_slot_twin(s)) for s in POSE_SLOTS], dtype=np.intp)
 INDEX_JOINTS = "paper"
 INDEX_ROOT = "heading-free"
-POSE_ROLES: tuple[str, ...] = ROLE_JOINT_SETS[INDEX_JOINTS]
-
-
-#: The mirror permutation of the slots: each role takes its twin role's rotation.
-POSE_TWINS = np.array([POSE_ROLES.index(ROLE_BY_NAME[r].twin) for r in POSE_ROLES], dtype=np.intp)
-
-
-def role_states(clip, roles=POSE_ROLES, root: str = INDEX_ROOT) -> np.ndarray:
-    """States of every frame in role slots: (N, len(roles), 4), float64; a role
-    the skeleton lacks is the identity."""
-    sk = clip.skeleton
-    present = [r for r in roles if r in sk.roles]
-    q, names = states(sk, clip.quaternions, [sk.roles[r] for r in present], root)
-    out = np.zeros((clip.frames, len(roles), 4))
-    out[..., 0] = 1.0
-    for k, role in enumerate(present):
-        out[:, roles.index(role)] = q[:, names.index(sk.roles[role])]
-    return out
-
-
 def _rest_direction(slot: str) -> np.ndarray:
     kind = slot.split("_", 1)[1] if slot.startswith(("left_", "right_")) else slot
     d = np.array(_REST_DIRECTIONS[kind], dtype=float)

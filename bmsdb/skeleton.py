@@ -256,9 +256,6 @@ class Skeleton:
         return all(v <= tol for v in self.mirror_asymmetry().values())
 
     # ---- joint sets ------------------------------------------------------
-    def role_joint(self, role: str) -> str | None:
-        return self.roles.get(role)
-
     def joint_set(self, joints: str | tuple | list = "paper") -> tuple[str, ...]:
         """Resolve a joint-set name (by role) or a list of joint names to rotating joints."""
         if isinstance(joints, str):
