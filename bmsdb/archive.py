@@ -406,6 +406,18 @@ class Archive:
         except (BmsdbError, OSError) as exc:
             report.warnings.append(f"the index was not updated ({exc}); "
                                    "run 'bmsdb index rebuild'")
+            return
+        self._keep_families_current(report.warnings)
+
+    def _keep_families_current(self, warnings: list) -> str | None:
+        """When discovery has run, the new or removed clips' families (a derived
+        table like the index: should it fail, 'bmsdb discover' makes it again)."""
+        from .discovery import keep_families_current
+        try:
+            return keep_families_current(self)
+        except (BmsdbError, OSError) as exc:
+            warnings.append(f"the families were not updated ({exc}); run 'bmsdb discover'")
+            return "stale"
 
     def _commit_all_or_nothing(self, ready, report: IngestReport) -> None:
         if report.failed:
@@ -585,13 +597,17 @@ class Archive:
                     os.replace(trash, path)
                 raise
             _unlink(trash)
-            index = "updated"
+            index, warnings, families = "updated", [], None
             try:
                 self.update_index({}, removed=[row.id])
+                families = self._keep_families_current(warnings)
             except (BmsdbError, OSError) as exc:
                 index = f"stale ({exc}); run 'bmsdb index rebuild'"
-        return {"clip": name, "id": row.id, "h5_path": row.h5_path, "had_file": had_file,
-                "index": index}
+        out = {"clip": name, "id": row.id, "h5_path": row.h5_path, "had_file": had_file,
+               "index": index}
+        if families is not None:
+            out["families"] = families if not warnings else warnings[0]
+        return out
 
     def check(self, repair: bool = False, progress: Progress | None = None) -> CheckReport:
         """Whether catalogue and files agree (see :mod:`bmsdb.store.check`);

@@ -15,10 +15,11 @@ FORMAT_VERSIONS: dict[str, int] = {
     "bmsdb-pose-index": 1,     # index/pose.json + pose.faiss + pose-states.npy
     "bmsdb-descriptors": 1,    # index/descriptors-*.json + .faiss
     "bmsdb-motion-graph": 1,   # bmsdb graph build's JSON
+    "bmsdb-matches": 1,        # discovery/matches.npz: every recurrence discovery found
 }
 
 _WHAT = {"bmsdb-archive": "archive", "bmsdb-clip": "clip file", "bmsdb-pose-index": "pose index",
-         "bmsdb-descriptors": "descriptor index", "bmsdb-motion-graph": "motion graph"}
+         "bmsdb-descriptors": "descriptor index", "bmsdb-motion-graph": "motion graph", "bmsdb-matches": "match table"}
 
 
 def current(format_name: str) -> int:

@@ -43,6 +43,8 @@ COMMANDS = {
     "splice": ("splice", "Splice points between two clips."),
     "graph": ("splice", "Motion graphs: build, show, and walk them."),
     "serve": ("serve", "Browse the archive in a web browser."),
+    "discover": ("discover", "Find the phrases that recur across the archive, as families."),
+    "families": ("discover", "The families of recurring phrases: ls and show."),
     "symmetry": ("symmetry", "How symmetric a walk is, body part by body part."),
     "live": ("live", "Analyse a live stream (TCP, stdin or a replay): spectrum rows and motif events."),
 }

@@ -27,7 +27,7 @@ def cli(capsys):
 def store(tmp_path, cli):
     root = tmp_path / "archive"
     code, out, _ = cli("--store", root, "init", "--json")
-    assert code == 0 and json.loads(out)["schema_revision"] == "0003"
+    assert code == 0 and json.loads(out)["schema_revision"] == "0004"
     return root
 
 

@@ -22,7 +22,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("analysis", ("bmsdb.spectra", "bmsdb.motifs", "bmsdb.segmentation", "bmsdb.splice",
                   "bmsdb.picture", "bmsdb.compose", "bmsdb.motion_graph", "bmsdb.symmetry",
                   "bmsdb.features", "bmsdb.matching", "bmsdb.live_spectra", "bmsdb.report",
-                  "bmsdb.poses")),
+                  "bmsdb.poses", "bmsdb.recurrence", "bmsdb.families")),
     ("store and index", ("bmsdb.store", "bmsdb.index")),
     ("search", ("bmsdb.query",)),
     ("archive", ("bmsdb.archive", "bmsdb.resolve", "bmsdb.retrieval", "bmsdb.graphs",

@@ -21,7 +21,7 @@ from test_archive_support import folder_digest, pg_url, same_bits  # noqa: F401
 
 TABLES = {"archive_info", "subjects", "skeletons", "clips", "segments", "motif_labels",
           "descriptors", "symmetry"}
-HEAD = "0003"
+HEAD = "0004"
 
 
 def tables(engine) -> set[str]:

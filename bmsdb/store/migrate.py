@@ -21,7 +21,7 @@ from ..errors import FormatVersionError, StoreError
 
 #: The newest script in migrations/versions/ (a test checks that it is the
 #: head alembic finds there): a new migration changes it.
-HEAD_REVISION = "0003"
+HEAD_REVISION = "0004"
 #: The table where alembic keeps the revision of a database.
 VERSION_TABLE = "alembic_version"
 

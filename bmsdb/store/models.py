@@ -162,3 +162,47 @@ class SymmetryFigures(Base):
                                          primary_key=True)
     symmetry: Mapped[Optional[float]] = mapped_column(Float)
     document: Mapped[dict[str, Any]] = mapped_column(JSONDocument)
+
+
+class DiscoveryRun(Base):
+    """The last ``bmsdb discover``: its parameters (what ingest and rm reuse to keep
+    the families up to date) and what it measured."""
+
+    __tablename__ = "discovery_runs"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    parameters: Mapped[dict[str, Any]] = mapped_column(JSONDocument)
+    figures: Mapped[dict[str, Any]] = mapped_column(JSONDocument)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+
+
+class Family(Base):
+    """A phrase that recurs (:mod:`bmsdb.families`): its members in order, the
+    first being the phrase the others are related to."""
+
+    __tablename__ = "families"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("discovery_runs.id", ondelete="CASCADE"),
+                                        index=True)
+    size: Mapped[int] = mapped_column(Integer)
+    length_s: Mapped[float] = mapped_column(Float)
+    relations: Mapped[list] = mapped_column(JSONDocument)
+    members: Mapped[list["FamilyMember"]] = relationship(
+        order_by="FamilyMember.position", cascade="all, delete-orphan", passive_deletes=True)
+
+
+class FamilyMember(Base):
+    """One copy of a family's phrase: where it is, and how it relates to the first."""
+
+    __tablename__ = "family_members"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    family_id: Mapped[int] = mapped_column(ForeignKey("families.id", ondelete="CASCADE"), index=True)
+    clip_id: Mapped[int] = mapped_column(ForeignKey("clips.id", ondelete="CASCADE"), index=True)
+    position: Mapped[int] = mapped_column(Integer)
+    start_frame: Mapped[int] = mapped_column(Integer)
+    end_frame: Mapped[int] = mapped_column(Integer)
+    relation: Mapped[str] = mapped_column(String(32), index=True)
+    tempo: Mapped[float] = mapped_column(Float)
+    distance_deg: Mapped[float] = mapped_column(Float)

@@ -1,0 +1,295 @@
+"""Discovery: the phrases that recur across the whole archive — plain, mirrored,
+reversed, re-timed — as families (``bmsdb discover``).
+
+Every clip is compared with every clip and with itself (:mod:`bmsdb.recurrence`,
+on the pose index's rows, the footing every rig shares); the matches are chained
+into families (:mod:`bmsdb.families`). The work is split into blocks of ordered
+clip pairs, run in this process, on a Dask LocalCluster of N workers, or on a
+running Dask scheduler; blocks are independent and their matches are put in
+one canonical order, so the families never depend on the split.
+
+The match table is kept (``discovery/matches.npz``) with the parameters, so an
+ingest compares only the new clips with the rest, and a removal only drops the
+clip's matches; the families are then formed again from the whole table, which
+gives exactly what discovery from scratch gives.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .errors import ParameterError, StoreError
+from .families import MatchTable, form_families
+from .motifs import analysis_frames
+from .poses import ANALYSIS_FPS
+from .query import parse_tempo, tempo_grid
+from .recurrence import (RELATION_NAMES, RecurrenceParams, pair_matches, relation_name,
+                         summarise_clip)
+from .spectra.metrics import equivalent_angle
+from .store import family_rows, match_file
+
+#: blocks per worker: enough that a slow block does not leave the others idle
+BLOCKS_PER_WORKER = 4
+
+
+@dataclass(frozen=True)
+class DiscoveryParams:
+    """What ``bmsdb discover`` looks for (its options)."""
+
+    relations: tuple[str, ...] = RELATION_NAMES
+    tempo: tuple[float, float] = (0.8, 1.25)
+    min_length: float = 1.0
+    max_deg: float = 15.0
+
+    def __post_init__(self):
+        if not (0.2 <= self.min_length <= 30):
+            raise ParameterError(f"minimum length must be between 0.2 and 30 seconds, got {self.min_length}")
+        self.recurrence()   # checks the rest
+
+    @classmethod
+    def from_options(cls, relations=None, tempo: str | None = None, min_length: float = 1.0,
+                     max_deg: float = 15.0) -> "DiscoveryParams":
+        from .recurrence import parse_relations
+        rel = parse_relations(relations) if isinstance(relations, (str, type(None))) else tuple(relations)
+        low_high = parse_tempo(tempo) if isinstance(tempo, str) else (tempo or (0.8, 1.25))
+        return cls(rel, (float(low_high[0]), float(low_high[1])), float(min_length), float(max_deg))
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "DiscoveryParams":
+        return cls(tuple(d["relations"]), tuple(d["tempo"]), float(d["min_length"]), float(d["max_deg"]))
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["relations"], d["tempo"] = list(self.relations), list(self.tempo)
+        return d
+
+    def recurrence(self) -> RecurrenceParams:
+        window = int(np.floor(self.min_length * ANALYSIS_FPS)) + 1
+        return RecurrenceParams(window=window, tempos=tempo_grid(*self.tempo, self.min_length),
+                                relations=self.relations, max_deg=self.max_deg)
+
+
+# ---- the distributed part -------------------------------------------------------
+def _summarise(states, twins, params):
+    return summarise_clip(states, twins, params)
+
+
+def run_block(pairs, states: dict, summaries: dict, twins, params: RecurrenceParams):
+    """The matches of a block of ordered clip pairs: (MatchTable, pairs, scanned)."""
+    tables, total, scanned = [], 0, 0
+    for a, b in pairs:
+        m = pair_matches(states[a], summaries[a], states[b], summaries[b], twins, params, a == b)
+        total += m.pairs
+        scanned += m.scanned
+        n = len(m)
+        tables.append(MatchTable(np.full(n, a, np.int64), m.window_row, np.full(n, b, np.int64),
+                                 m.place_row, m.span, m.relation, m.tempo, m.distance))
+    return MatchTable.concat(tables), total, scanned
+
+
+def split_blocks(pairs: list[tuple[int, int]], sizes: dict[int, int], count: int) -> list[list]:
+    """Ordered clip pairs in ``count`` blocks of about equal cost (rows × rows),
+    biggest pairs first, each to the block with least so far."""
+    order = sorted(pairs, key=lambda p: (-sizes[p[0]] * sizes[p[1]], p))
+    blocks = [[] for _ in range(max(1, min(count, len(order))))]
+    load = [0] * len(blocks)
+    for p in order:
+        k = int(np.argmin(load))
+        blocks[k].append(p)
+        load[k] += sizes[p[0]] * sizes[p[1]]
+    return [b for b in blocks if b]
+
+
+def compute_matches(states: dict[int, np.ndarray], twins, params: RecurrenceParams, pairs,
+                    *, workers: int = 1, scheduler: str | None = None, progress=None):
+    """The match table of the given ordered clip pairs, and (pairs, scanned) counts.
+    One worker and no scheduler: in this process; else on Dask."""
+    if workers < 1:
+        raise ParameterError(f"workers must be at least 1, got {workers}")
+    pairs = sorted(pairs)
+    needed = sorted({c for p in pairs for c in p})
+    sizes = {c: states[c].shape[0] for c in needed}
+    if not pairs:
+        return MatchTable.empty(), 0, 0
+    if workers == 1 and scheduler is None:
+        summaries = {}
+        for k, c in enumerate(needed):
+            summaries[c] = _summarise(states[c], twins, params)
+            _report(progress, k + 1, len(needed) + len(pairs), "summaries")
+        tables, total, scanned = [], 0, 0
+        for k, p in enumerate(pairs):
+            t, n, s = run_block([p], states, summaries, twins, params)
+            tables.append(t)
+            total, scanned = total + n, scanned + s
+            _report(progress, len(needed) + k + 1, len(needed) + len(pairs), f"{p[0]}×{p[1]}")
+        return MatchTable.concat(tables), total, scanned
+    return _on_dask(states, twins, params, pairs, needed, sizes, workers, scheduler, progress)
+
+
+def _on_dask(states, twins, params, pairs, needed, sizes, workers, scheduler, progress):
+    import logging
+
+    from dask.distributed import Client, LocalCluster, as_completed
+    cluster = None
+    try:
+        if scheduler is None:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR)
+            client = Client(cluster)
+        else:
+            client = Client(scheduler, timeout=30)
+    except OSError as exc:
+        raise StoreError(f"cannot reach the Dask scheduler {scheduler or '(local)'}: {exc}") from None
+    try:
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})) or workers)
+        blocks = split_blocks(pairs, sizes, BLOCKS_PER_WORKER * n_workers)
+        state_futures = {c: client.scatter(states[c]) for c in needed}
+        summary_futures = {c: client.submit(_summarise, state_futures[c], twins, params, pure=False)
+                           for c in needed}
+        futures = []
+        for block in blocks:
+            clips = sorted({c for p in block for c in p})
+            futures.append(client.submit(run_block, block, {c: state_futures[c] for c in clips},
+                                         {c: summary_futures[c] for c in clips}, twins, params,
+                                         pure=False))
+        tables, total, scanned = [], 0, 0
+        for k, future in enumerate(as_completed(futures)):
+            t, n, s = future.result()
+            tables.append(t)
+            total, scanned = total + n, scanned + s
+            _report(progress, k + 1, len(futures), "blocks")
+        return MatchTable.concat(tables), total, scanned
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _report(progress, done, total, item=""):
+    if progress is not None:
+        progress(done, total, item)
+
+
+# ---- the archive's families ---------------------------------------------------------
+def _index_states(index) -> tuple[dict[int, np.ndarray], dict]:
+    entries = dict(index.entries)
+    return {cid: np.asarray(index.clip_states(cid)) for cid in entries}, entries
+
+
+def _frames(entry, rows_start: int, rows_end: int) -> tuple[int, int]:
+    idx = analysis_frames(entry.frames, entry.fps, ANALYSIS_FPS)
+    return int(idx[rows_start]), int(idx[min(rows_end, idx.size) - 1]) + 1
+
+
+def _family_documents(families, entries) -> list[dict]:
+    out = []
+    for fam in families:
+        seed = fam.seed
+        entry = entries[seed.clip]
+        start, end = _frames(entry, seed.start, seed.end)
+        members = []
+        for m in fam.members:
+            s, e = _frames(entries[m.clip], m.start, m.end)
+            members.append({"clip_id": m.clip, "start": s, "end": e,
+                            "relation": relation_name(m.relation), "tempo": m.tempo,
+                            "distance_deg": float(equivalent_angle(m.distance))})
+        out.append({"length_s": (end - start) / entry.fps, "members": members})
+    return out
+
+
+def discover(archive, params: DiscoveryParams | None = None, *, incremental: bool = False,
+             workers: int = 1, scheduler: str | None = None, progress=None) -> dict:
+    """Find the archive's families and store them (replacing the last run's).
+    ``incremental``: compare only clips the stored match table lacks with the
+    rest (the parameters must be those it was found with). Returns the run's figures."""
+    t0 = time.perf_counter()
+    index = archive.open_pose_index()
+    states, entries = _index_states(index)
+    stored = match_file.read_matches(archive.root) if incremental else None
+    if incremental and stored is not None:
+        stored_params = DiscoveryParams.from_dict(stored[1])
+        if params is not None and params != stored_params:
+            raise ParameterError("the stored matches were found with other parameters "
+                                 f"({stored_params.to_dict()}); run discover without --incremental")
+        params = stored_params
+    params = params or DiscoveryParams()
+    rp = params.recurrence()
+    ids = sorted(states)
+    if stored is not None:
+        arrays = stored[0]
+        known = set(arrays.get("clips", np.zeros(0, np.int64)).tolist()) & set(ids)
+        old = MatchTable(*(arrays[f] for f in MatchTable.FIELDS)).without_clips(
+            set(arrays.get("clips", np.zeros(0)).tolist()) - known)
+        new = [c for c in ids if c not in known]
+        pairs = [(a, b) for a in ids for b in ids if a in new or b in new]
+    else:
+        old, pairs = MatchTable.empty(), [(a, b) for a in ids for b in ids]
+    found, total, scanned = compute_matches(states, index.twins, rp, pairs, workers=workers,
+                                            scheduler=scheduler, progress=progress)
+    table = MatchTable.concat([old, found])
+    figures = {"clips": len(ids), "rows": int(sum(s.shape[0] for s in states.values())),
+               "pairs_compared": len(pairs), "window_pairs": total,
+               "pruned": round(1.0 - scanned / total, 4) if total else 0.0,
+               "matches": len(table), "workers": workers if scheduler is None else None,
+               "scheduler": scheduler}
+    families = _store(archive, table, ids, states, entries, index.twins, params, figures)
+    figures["families"] = families
+    figures["seconds"] = round(time.perf_counter() - t0, 3)
+    with archive.catalogue.session() as session:
+        run = family_rows.last_run(session)
+        run.figures = dict(figures)
+        session.commit()
+    return figures
+
+
+def _store(archive, table, ids, states, entries, twins, params, figures) -> int:
+    """Form the families of a match table and store table and families together."""
+    rp = params.recurrence()
+    families = form_families(table, states, twins, rp.window, rp.limit)
+    documents = _family_documents(families, entries)
+    arrays = {**table.as_arrays(), "clips": np.asarray(ids, dtype=np.int64)}
+    temp = match_file.write_matches(archive.root, arrays, params.to_dict())
+    try:
+        with archive.catalogue.session() as session:
+            family_rows.replace_families(session, params.to_dict(), figures, documents)
+            session.commit()
+    except BaseException:
+        temp.unlink(missing_ok=True)
+        raise
+    match_file.commit_matches(archive.root, temp)
+    return len(documents)
+
+
+def keep_families_current(archive) -> str | None:
+    """After an ingest or a removal: when families exist, bring them up to date
+    (new clips compared with the rest, removed clips' matches dropped). Returns
+    None when there are no families, else 'updated'."""
+    if match_file.read_matches(archive.root) is None:
+        return None
+    discover(archive, incremental=True)
+    return "updated"
+
+
+def family_list(archive, min_members: int = 2, relation: str | None = None,
+                clip: str | None = None) -> list[dict]:
+    if relation is not None and relation not in RELATION_NAMES:
+        raise ParameterError(f"unknown relation {relation!r}; choose from {', '.join(RELATION_NAMES)}")
+    with archive.catalogue.session() as session:
+        return family_rows.list_families(session, min_members, relation, clip)
+
+
+def family(archive, family_id: int) -> dict:
+    with archive.catalogue.session() as session:
+        found = family_rows.get_family(session, family_id)
+    if found is None:
+        raise ParameterError(f"no family {family_id}; 'bmsdb families ls' lists them")
+    return found
+
+
+def last_run(archive) -> dict | None:
+    with archive.catalogue.session() as session:
+        run = family_rows.last_run(session)
+        return None if run is None else {"parameters": run.parameters, "figures": run.figures,
+                                         "created_at": run.created_at.isoformat()}

@@ -1,0 +1,253 @@
+"""Families: recurrences chained into the phrases that recur, each phrase with its
+copies (pure; the match table of :mod:`bmsdb.recurrence` in, families out).
+
+The rules, in order (the result depends only on the match table, never on how
+it was computed or split):
+
+1. Seeds are windows with matches, best match first (ties: clip, then row).
+   A seed whose window touches a phrase of an earlier family is passed over.
+2. A family grows from its seed breadth first: every match of a member's
+   window joins, unless its rows overlap a member of this family in the same
+   clip or a phrase of an earlier family. A member's relation and tempo are
+   those to the seed (relations compose as the exclusive or of their codes,
+   tempos multiply); chaining is what lets a copy that drifted from the seed in
+   via a copy between them.
+3. A seed with no member left is no family.
+4. The family's phrase grows: the seed's rows are extended one row at a time,
+   at the end while it can, then at the start, every member following along its
+   alignment to the seed, while the window at the growing edge still matches
+   for every member (within the limit, or within its distance before growing
+   when chaining brought it in further) and no two members of the family
+   overlap, nor a phrase of an earlier family; then rows at either end where
+   the members are on average further than the limit are trimmed. So a planted
+   phrase comes out whole, and no further, and a walk's strides come out one
+   stride each.
+5. Each member's distance is its mean paper distance to the seed's phrase along
+   that alignment.
+
+Rows are analysis rows (:data:`bmsdb.poses.ANALYSIS_FPS`); a member's rows are
+[start, end) with ``end`` exclusive.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .kinematics import mirror_states
+from .recurrence import RELATION_TABLE, compose_relations
+
+#: a phrase grows to at most this many times the window
+MAX_GROWTH = 20
+
+
+@dataclass
+class MatchTable:
+    """All matches of an archive: parallel arrays, one row per match of the
+    window at (query clip, window row) at (place clip, place row)."""
+
+    query_clip: np.ndarray
+    window_row: np.ndarray
+    place_clip: np.ndarray
+    place_row: np.ndarray
+    span: np.ndarray
+    relation: np.ndarray
+    tempo: np.ndarray
+    distance: np.ndarray
+
+    FIELDS = ("query_clip", "window_row", "place_clip", "place_row", "span", "relation",
+              "tempo", "distance")
+
+    @classmethod
+    def empty(cls) -> "MatchTable":
+        z = np.zeros(0, np.int64)
+        return cls(z, z, z, z, z, z, np.zeros(0), np.zeros(0))
+
+    @classmethod
+    def concat(cls, tables) -> "MatchTable":
+        tables = [t for t in tables if len(t)]
+        if not tables:
+            return cls.empty()
+        return cls(*(np.concatenate([getattr(t, f) for t in tables]) for f in cls.FIELDS)).sorted()
+
+    def __len__(self) -> int:
+        return int(self.query_clip.size)
+
+    def sorted(self) -> "MatchTable":
+        """In the one canonical order: window, then distance, then place."""
+        order = np.lexsort((self.relation, self.place_row, self.place_clip,
+                            np.round(self.distance, 12), self.window_row, self.query_clip))
+        return self.take(order)
+
+    def take(self, rows) -> "MatchTable":
+        return MatchTable(*(getattr(self, f)[rows] for f in self.FIELDS))
+
+    def without_clips(self, clip_ids) -> "MatchTable":
+        ids = np.asarray(list(clip_ids), dtype=np.int64)
+        keep = ~(np.isin(self.query_clip, ids) | np.isin(self.place_clip, ids))
+        return self.take(np.flatnonzero(keep))
+
+    def as_arrays(self) -> dict[str, np.ndarray]:
+        return {f: getattr(self, f) for f in self.FIELDS}
+
+
+@dataclass
+class Member:
+    clip: int
+    start: int             # first analysis row
+    end: int               # one past the last
+    relation: int          # code, to the seed
+    tempo: float           # this copy is ``tempo`` times as fast as the seed
+    distance: float        # mean paper distance to the seed's phrase
+    anchor: float = 0.0    # the row aligned with the seed's first row
+
+
+@dataclass
+class Family:
+    members: list[Member] = field(default_factory=list)
+
+    @property
+    def seed(self) -> Member:
+        return self.members[0]
+
+
+def _rows(member: Member, offsets: np.ndarray) -> np.ndarray:
+    """The member's rows aligned with seed rows seed.start + offsets."""
+    step = offsets / member.tempo
+    x = member.anchor - step if RELATION_TABLE[member.relation].reversed else member.anchor + step
+    return np.rint(x).astype(np.int64)
+
+
+class _Grower:
+    """A family's phrase, grown row by row: each member's similarity to the seed
+    at every seed row, so the window at the growing edge can be checked."""
+
+    def __init__(self, family: Family, states, twins, covered, limit, window):
+        self.family, self.states, self.limit, self.window = family, states, limit, window
+        self.covered = covered
+        seed = family.seed
+        self.seed_states = states[seed.clip]
+        self.mirrored_seed = mirror_states(self.seed_states, twins)
+        self.lo, self.hi = seed.start, seed.end          # seed rows [lo, hi)
+        base = np.arange(self.lo, self.hi)
+        self.sims = {int(r): v for r, v in zip(base, self._sims(base).T)}   # row -> (members,)
+        base_distance = 1.0 - np.mean([self.sims[int(r)] for r in base], axis=0)
+        # a member chaining brought in further than the limit may stay as far
+        self.allowed = np.maximum(limit, base_distance) + 1e-12
+
+    def _sims(self, seed_rows: np.ndarray) -> np.ndarray:
+        """Similarity of every member to the seed at these seed rows: (members, rows)."""
+        out = np.empty((len(self.family.members), seed_rows.size))
+        for k, member in enumerate(self.family.members):
+            rows = _rows(member, seed_rows - self.family.seed.start)
+            rows = np.clip(rows, 0, self.states[member.clip].shape[0] - 1)
+            source = self.mirrored_seed if RELATION_TABLE[member.relation].mirrored else self.seed_states
+            out[k] = np.abs(np.einsum("njc,njc->nj", source[seed_rows],
+                                      self.states[member.clip][rows])).mean(axis=1)
+        return out
+
+    def _spans(self, lo: int, hi: int):
+        offsets = np.array([lo, hi - 1]) - self.family.seed.start
+        for m in self.family.members:
+            r = _rows(m, offsets)
+            yield m, int(r.min()), int(r.max()) + 1
+
+    def _fits(self, lo: int, hi: int) -> bool:
+        spans = list(self._spans(lo, hi))
+        for k, (m, s, e) in enumerate(spans):
+            if s < 0 or e > self.states[m.clip].shape[0] or self.covered[m.clip][s:e].any():
+                return False
+            for m2, s2, e2 in spans[:k]:
+                if m2.clip == m.clip and s < e2 and s2 < e:
+                    return False
+        return True
+
+    def _try(self, row: int, lo: int, hi: int) -> bool:
+        """Take seed row ``row`` in when every member's window at that edge matches."""
+        if row < 0 or row >= self.seed_states.shape[0] or not self._fits(lo, hi):
+            return False
+        self.sims[row] = self._sims(np.array([row]))[:, 0]
+        edge = range(row, row + self.window) if row < self.lo else range(row - self.window + 1, row + 1)
+        distance = 1.0 - np.mean([self.sims[r] for r in edge], axis=0)
+        if np.any(distance > self.allowed):
+            return False
+        self.lo, self.hi = lo, hi
+        return True
+
+    def grow(self, max_rows: int) -> None:
+        while self.hi - self.lo < max_rows and self._try(self.hi, self.lo, self.hi + 1):
+            pass
+        while self.hi - self.lo < max_rows and self._try(self.lo - 1, self.lo - 1, self.hi):
+            pass
+        # a window that matches may reach a few rows past where the copies agree:
+        # the phrase ends where its copies' rows stop being within the limit
+        far = lambda r: 1.0 - float(np.mean(self.sims[r][1:])) > self.limit  # noqa: E731
+        while self.hi - self.lo > self.window and far(self.hi - 1):
+            self.hi -= 1
+        while self.hi - self.lo > self.window and far(self.lo):
+            self.lo += 1
+        mean = np.mean([self.sims[r] for r in range(self.lo, self.hi)], axis=0)
+        for (m, s, e), sim in zip(list(self._spans(self.lo, self.hi)), mean):
+            n = self.states[m.clip].shape[0]
+            m.start, m.end = max(0, s), min(n, e)
+            m.distance = float(max(0.0, 1.0 - sim))
+
+
+def form_families(table: MatchTable, states: dict[int, np.ndarray], twins: np.ndarray,
+                  window: int, limit: float, progress=None) -> list[Family]:
+    """Families from a match table (module docstring). states: {clip id: (N, J, 4)}
+    at the analysis rate, the rows the matches count."""
+    table = table.sorted()
+    if len(table) == 0:
+        return []
+    keys = table.query_clip * (1 << 32) + table.window_row
+    starts = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+    stops = np.r_[starts[1:], keys.size]
+    where = dict(zip(keys[starts].tolist(), zip(starts.tolist(), stops.tolist())))
+    best = table.distance[starts]
+    seeds = starts[np.lexsort((table.window_row[starts], table.query_clip[starts], np.round(best, 12)))]
+    covered = {c: np.zeros(s.shape[0], bool) for c, s in states.items()}
+    families: list[Family] = []
+    for n, k in enumerate(seeds):
+        if progress is not None and n % 4096 == 0:
+            progress(n, seeds.size)
+        clip, row = int(table.query_clip[k]), int(table.window_row[k])
+        if covered[clip][row:row + window].any():
+            continue
+        family = _gather(table, where, clip, row, window, covered)
+        if len(family.members) < 2:
+            continue
+        _Grower(family, states, twins, covered, limit, window).grow(MAX_GROWTH * window)
+        for m in family.members:
+            covered[m.clip][m.start:m.end] = True
+        families.append(family)
+    if progress is not None:
+        progress(seeds.size, seeds.size)
+    return families
+
+
+def _gather(table: MatchTable, where: dict, clip: int, row: int, window: int, covered) -> Family:
+    """The seed and every match chained to it (rule 2), breadth first."""
+    family = Family([Member(clip, row, row + window, 0, 1.0, 0.0, float(row))])
+    queue = [0]
+    while queue:
+        parent = family.members[queue.pop(0)]
+        lo_hi = where.get(parent.clip * (1 << 32) + parent.start)
+        if lo_hi is None:
+            continue
+        for k in range(*lo_hi):
+            b, j, span = int(table.place_clip[k]), int(table.place_row[k]), int(table.span[k])
+            if covered[b][j:j + span + 1].any():
+                continue
+            if any(m.clip == b and j < m.end and m.start < j + span + 1 for m in family.members):
+                continue
+            relation = compose_relations(parent.relation, int(table.relation[k]))
+            tempo = parent.tempo * float(table.tempo[k])
+            # the row aligned with the seed's first row: the seed's first row lies
+            # (anchor − start)/tempo rows into the parent's window, then along the edge
+            into = (parent.anchor - parent.start) / float(table.tempo[k])
+            anchor = (j + span - into) if int(table.relation[k]) & 1 else (j + into)
+            family.members.append(Member(b, j, j + span + 1, relation, tempo,
+                                         float(table.distance[k]), float(anchor)))
+            queue.append(len(family.members) - 1)
+    return family

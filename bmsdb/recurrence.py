@@ -1,0 +1,450 @@
+"""Recurrences: every window of a clip against every place of another clip (or of
+itself), plain, mirrored, reversed and mirrored-reversed, at a grid of tempos
+(pure; arrays in, arrays out).
+
+States are poses at the analysis rate, (N, J, 4) unit quaternions (the pose
+index's rows). A *window* is W consecutive rows [i, i + W) of the query clip; a
+*path* through the target clip at tempo τ visits rows j + round(m/τ) for
+m = 0..W−1 (reversed: j + span − round(m/τ), span = round((W−1)/τ)), and its
+distance is the mean paper distance 1 − Σⱼ|q·p|/J of the window's samples
+(mirrored for a mirrored relation) to the rows it visits. A window *matches* a
+place when that distance is at most ``limit``.
+
+What is kept for each query window and target clip, so the match set is small
+and defined without reference to how it was computed:
+
+* only windows that move: a window whose samples lie on average within the limit
+  of its own middle pose would match any held pose near it (that is stillness,
+  a motif of its own, not a phrase);
+* for each target start j, the best relation and tempo (first in table order on
+  a tie);
+* in the query's own clip, only places that do not overlap the window;
+* of the starts left under the limit, best first, those whose visited rows do
+  not overlap a better one's (each repeat once, at its best alignment).
+
+The pruning is exact (tests/naive_discovery.py scans every pair). Windows are
+summarised by piecewise means of the chordal embedding (PAA): for a match,
+Σₘ‖e(aₘ) − e(bₘ)‖² = 2W(1 − mean chordal similarity) ≤ 2W(1 − (1 − limit)²)
+(the chordal similarity is at least the square of the paper one, by Jensen), and
+Σ_blocks Bₖ‖ēₖ − f̄ₖ‖² never exceeds the left side. Tiles of consecutive starts
+get a centre and a radius, so a pair of tiles whose centres lie further apart
+than that bound plus both radii holds no match and is skipped whole; the other
+tile pairs are scanned exactly by a compiled kernel (float64).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from .errors import ParameterError
+from .kinematics import mirror_states
+from .spectra.metrics import distance_from_angle, embed, mirror_embedding_permutation
+
+
+@dataclass(frozen=True)
+class Relation:
+    """How a recurrence relates to the phrase it repeats."""
+
+    code: int
+    name: str
+    mirrored: bool
+    reversed: bool
+    help: str
+
+
+#: The one table of relations: their code is 2·mirrored + reversed, so composing
+#: two relations is the exclusive or of their codes.
+RELATION_TABLE: tuple[Relation, ...] = (
+    Relation(0, "plain", False, False, "the same phrase again, the same side leading"),
+    Relation(1, "reversed", False, True, "the phrase played backwards"),
+    Relation(2, "mirrored", True, False, "the phrase on the other side (left and right swapped)"),
+    Relation(3, "mirrored-reversed", True, True, "the other side, played backwards"),
+)
+RELATIONS: dict[str, Relation] = {r.name: r for r in RELATION_TABLE}
+RELATION_NAMES: tuple[str, ...] = tuple(r.name for r in RELATION_TABLE)
+
+
+def relation_name(code: int) -> str:
+    return RELATION_TABLE[int(code)].name
+
+
+def compose_relations(first: int, second: int) -> int:
+    """The relation of C to A, from that of B to A and of C to B."""
+    return int(first) ^ int(second)
+
+
+def parse_relations(text: str | None) -> tuple[str, ...]:
+    """'plain,mirrored' -> ('plain', 'mirrored'), in table order; None: all."""
+    if text is None or text.strip() == "":
+        return RELATION_NAMES
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    unknown = [n for n in names if n not in RELATIONS]
+    if unknown:
+        raise ParameterError(f"unknown relation {unknown[0]!r}; choose from {', '.join(RELATION_NAMES)}")
+    return tuple(n for n in RELATION_NAMES if n in names)
+
+
+#: safety margin of the float32 summaries' bound (relative errors are ~1e-6)
+_SUMMARY_SLACK = 1e-3
+
+
+@dataclass(frozen=True)
+class RecurrenceParams:
+    """What counts as a recurrence: window length (analysis rows), tempo grid,
+    relations searched, the distance limit; tile and block sizes of the pruning
+    (they change the speed, never the result)."""
+
+    window: int
+    tempos: tuple[float, ...] = (1.0,)
+    relations: tuple[str, ...] = RELATION_NAMES
+    max_deg: float = 15.0
+    tile: int = 16
+    blocks: int = 3
+
+    def __post_init__(self):
+        if self.window < 4:
+            raise ParameterError(f"a window needs at least 4 analysis rows, got {self.window}")
+        if not (0 < self.max_deg < 180):
+            raise ParameterError(f"max distance must be between 0 and 180 degrees, got {self.max_deg}")
+        if not self.tempos or any(not (0.2 <= t <= 5) for t in self.tempos):
+            raise ParameterError(f"tempos must lie between 0.2 and 5, got {self.tempos}")
+        for r in self.relations:
+            if r not in RELATIONS:
+                raise ParameterError(f"unknown relation {r!r}; choose from {', '.join(RELATION_NAMES)}")
+        if not self.relations:
+            raise ParameterError("no relation to search")
+
+    @property
+    def limit(self) -> float:
+        return float(distance_from_angle(self.max_deg))
+
+    @property
+    def codes(self) -> np.ndarray:
+        return np.array([RELATIONS[r].code for r in self.relations], dtype=np.int64)
+
+
+def path_positions(window: int, tempos) -> tuple[np.ndarray, np.ndarray]:
+    """Row offsets of a path's samples from its first row, per tempo and
+    direction: (positions (2, T, W) [forward, reversed], spans (T,))."""
+    m = np.arange(window, dtype=np.float64)
+    fwd = np.rint(m[None, :] / np.asarray(tempos, dtype=np.float64)[:, None]).astype(np.int64)
+    spans = fwd[:, -1].copy()
+    rev = spans[:, None] - fwd
+    return np.stack([fwd, rev]), spans
+
+
+def moving_windows(states: np.ndarray, window: int, limit: float) -> np.ndarray:
+    """Which windows move: mean paper distance of the samples to the window's middle
+    sample above the limit. states (N, J, 4) -> (max(N − W + 1, 0),) bool."""
+    n = states.shape[0] - window + 1
+    if n <= 0:
+        return np.zeros(0, bool)
+    q = np.asarray(states, dtype=np.float64)
+    mid = q[window // 2: window // 2 + n]
+    acc = np.zeros(n)
+    for m in range(window):
+        acc += np.abs(np.einsum("njc,njc->nj", q[m:m + n], mid)).mean(axis=1)
+    return 1.0 - acc / window > limit
+
+
+# ---- the summaries (PAA of the chordal embedding) ---------------------------------
+def _block_of(window: int, blocks: int) -> np.ndarray:
+    return (np.arange(window) * blocks) // window
+
+
+def _paa(e: np.ndarray, offsets: np.ndarray, starts: int, window: int, blocks: int) -> np.ndarray:
+    """√Bₖ · mean of e[s + offsets[m]] over the samples m of block k, for s < starts.
+    e (R, D) -> (starts, blocks·D) float32."""
+    block = _block_of(window, blocks)
+    d = e.shape[1]
+    out = np.zeros((starts, blocks, d), np.float32)
+    for m in range(window):
+        out[:, block[m]] += e[offsets[m]:offsets[m] + starts]
+    sizes = np.bincount(block, minlength=blocks).astype(np.float32)
+    out /= np.sqrt(sizes)[None, :, None]
+    return out.reshape(starts, blocks * d)
+
+
+def _tiles(vectors: np.ndarray, valid: np.ndarray, tile: int):
+    """Centre (mean of the valid rows) and radius of each tile of ``tile`` rows."""
+    n = vectors.shape[0]
+    count = -(-n // tile)
+    centres = np.zeros((count, vectors.shape[1]), np.float32)
+    weight = np.zeros(count)
+    for t in range(count):
+        rows = valid[t * tile:(t + 1) * tile]
+        if rows.any():
+            centres[t] = vectors[t * tile:(t + 1) * tile][rows].mean(axis=0)
+            weight[t] = rows.sum()
+    return centres, weight > 0
+
+
+def _radii(centres, vectors_valid_pairs, tile, count):
+    radii = np.zeros(count, np.float32)
+    for vectors, valid in vectors_valid_pairs:
+        tile_of = np.arange(vectors.shape[0]) // tile
+        dist = np.linalg.norm(vectors - centres[tile_of], axis=1)
+        dist[~valid] = 0.0
+        np.maximum.at(radii, tile_of, dist)
+    return radii
+
+
+@dataclass
+class ClipSummary:
+    """What the pruning knows of one clip, computed once and used against every
+    other clip: query tiles (window starts) and target tiles (path starts,
+    forward and reversed, over every tempo)."""
+
+    rows: int
+    moving: np.ndarray                 # (windows,) bool
+    query_centres: np.ndarray          # (Tq, D) float32
+    query_mirrored: np.ndarray         # (Tq, D) the centres of the mirrored windows
+    query_radii: np.ndarray            # (Tq,)
+    query_live: np.ndarray             # (Tq,) bool: the tile holds a moving window
+    target_centres: np.ndarray         # (2, Tt, D) forward, reversed
+    target_radii: np.ndarray           # (2, Tt)
+    target_live: np.ndarray            # (2, Tt) bool
+
+
+def summarise_clip(states: np.ndarray, twins: np.ndarray, params: RecurrenceParams) -> ClipSummary:
+    """The clip's tiles for the pruning. states (N, J, 4)."""
+    w, k, h = params.window, params.blocks, params.tile
+    n = states.shape[0]
+    e = embed(np.asarray(states, dtype=np.float32), dtype=np.float32)
+    moving = moving_windows(states, w, params.limit)
+    windows = moving.size
+    d = e.shape[1]
+    if windows:
+        u = _paa(e, np.arange(w), windows, w, k)
+        qc, qlive = _tiles(u, moving, h)
+        qr = _radii(qc, [(u, moving)], h, qc.shape[0])
+    else:
+        qc, qlive, qr = np.zeros((0, k * d), np.float32), np.zeros(0, bool), np.zeros(0, np.float32)
+    index, sign = mirror_embedding_permutation(twins)
+    full_index = (np.arange(k)[:, None] * d + index[None, :]).ravel()
+    qm = qc[:, full_index] * np.tile(sign, k).astype(np.float32)
+    pos, spans = path_positions(w, params.tempos)
+    count = -(-n // h)
+    tc = np.zeros((2, count, k * d), np.float32)
+    tr = np.zeros((2, count), np.float32)
+    tlive = np.zeros((2, count), bool)
+    for direction in range(2):
+        variants = []
+        for t, span in enumerate(spans):
+            starts = n - int(span)
+            if starts <= 0:
+                continue
+            v = _paa(e, pos[direction, t], starts, w, k)
+            full = np.zeros((n, k * d), np.float32)
+            full[:starts] = v
+            valid = np.zeros(n, bool)
+            valid[:starts] = True
+            variants.append((full, valid))
+        if not variants:
+            continue
+        total = sum(v * valid[:, None] for v, valid in variants)
+        weight = sum(valid.astype(np.float32) for _, valid in variants)
+        mean = np.where(weight[:, None] > 0, total / np.maximum(weight, 1)[:, None], 0)
+        centres, live = _tiles(mean, weight > 0, h)
+        tc[direction], tlive[direction] = centres, live
+        tr[direction] = _radii(centres, variants, h, count)
+    return ClipSummary(n, moving, qc, qm, qr, qlive, tc, tr, tlive)
+
+
+def _tile_bound(window: int, limit: float) -> float:
+    """Largest PAA distance a match can have (module docstring)."""
+    return float(np.sqrt(2.0 * window * (1.0 - (1.0 - limit) ** 2))) * (1 + _SUMMARY_SLACK) + _SUMMARY_SLACK
+
+
+def _pair_dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    if a.shape[0] == 0 or b.shape[0] == 0:
+        return np.full((a.shape[0], b.shape[0]), np.inf, np.float32)
+    sq = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2.0 * (a @ b.T)
+    return np.sqrt(np.maximum(sq, 0.0))
+
+
+def surviving_tiles(qa: ClipSummary, tb: ClipSummary, params: RecurrenceParams):
+    """Tile pairs that may hold a match, per relation: (query tile, target tile,
+    relation flags (bit r for relation code r)) arrays."""
+    bound = _tile_bound(params.window, params.limit)
+    flags = np.zeros((qa.query_centres.shape[0], tb.target_centres.shape[1]), np.int64)
+    for code in params.codes:
+        mirrored, reversed_ = RELATION_TABLE[code].mirrored, RELATION_TABLE[code].reversed
+        centres = qa.query_mirrored if mirrored else qa.query_centres
+        direction = int(reversed_)
+        dist = _pair_dist(centres, tb.target_centres[direction])
+        ok = dist <= bound + qa.query_radii[:, None] + tb.target_radii[direction][None, :]
+        ok &= qa.query_live[:, None] & tb.target_live[direction][None, :]
+        flags[ok] |= 1 << int(code)
+    q, t = np.nonzero(flags)
+    return q, t, flags[q, t]
+
+
+# ---- the exact scan of surviving tiles -----------------------------------------------
+@njit(cache=True, nogil=True)
+def _scan_tiles(a, am, b, qtiles, ttiles, flags, tile, window, pos, spans, moving, same,
+                limit, out_i, out_j, out_code, out_tempo, out_d):  # pragma: no cover - compiled
+    na, nj_, _ = a.shape
+    nb = b.shape[0]
+    n_windows = moving.shape[0]
+    nt = spans.shape[0]
+    max_span = 0
+    for t in range(nt):
+        if spans[t] > max_span:
+            max_span = spans[t]
+    rows_q = tile + window - 1
+    rows_t = tile + max_span
+    sim = np.zeros((2, rows_q, rows_t))
+    count = 0
+    for p in range(qtiles.shape[0]):
+        i0 = qtiles[p] * tile
+        j0 = ttiles[p] * tile
+        f = flags[p]
+        ri = min(rows_q, na - i0)
+        rj = min(rows_t, nb - j0)
+        for side in range(2):
+            if side == 0 and (f & 3) == 0:
+                continue
+            if side == 1 and (f & 12) == 0:
+                continue
+            src = a if side == 0 else am
+            for r in range(ri):
+                for c in range(rj):
+                    s = 0.0
+                    for k in range(nj_):
+                        s += abs(src[i0 + r, k, 0] * b[j0 + c, k, 0] + src[i0 + r, k, 1] * b[j0 + c, k, 1]
+                                 + src[i0 + r, k, 2] * b[j0 + c, k, 2] + src[i0 + r, k, 3] * b[j0 + c, k, 3])
+                    sim[side, r, c] = s / nj_
+        for ii in range(tile):
+            i = i0 + ii
+            if i >= n_windows or not moving[i]:
+                continue
+            for jj in range(tile):
+                j = j0 + jj
+                if j >= nb:
+                    break
+                best = 2.0
+                best_code = -1
+                best_t = -1
+                for code in range(4):
+                    if (f >> code) & 1 == 0:
+                        continue
+                    side = code >> 1
+                    direction = code & 1
+                    for t in range(nt):
+                        span = spans[t]
+                        if j + span >= nb:
+                            continue
+                        if same and j <= i + window - 1 and i <= j + span:
+                            continue
+                        # every sample's distance is at least 0 (up to rounding): stop once
+                        # the distance so far exceeds what a kept path may have in all
+                        budget = min(best, limit) * window + 1e-9
+                        lost = 0.0
+                        for m in range(window):
+                            lost += 1.0 - sim[side, ii + m, jj + pos[direction, t, m]]
+                            if lost > budget:
+                                break
+                        if lost > budget:
+                            continue
+                        dist = lost / window
+                        if dist < best:
+                            best = dist
+                            best_code = code
+                            best_t = t
+                if best_code >= 0 and best <= limit:
+                    if count < out_i.shape[0]:
+                        out_i[count] = i
+                        out_j[count] = j
+                        out_code[count] = best_code
+                        out_tempo[count] = best_t
+                        out_d[count] = best
+                    count += 1
+    return count
+
+
+@njit(cache=True, nogil=True)
+def _keep_apart(i, j, span, order, keep):  # pragma: no cover - compiled
+    """Best first within each query window (order sorts by window, then distance):
+    keep a start when its rows overlap no kept start's."""
+    n = order.shape[0]
+    lo = 0
+    while lo < n:
+        hi = lo
+        while hi < n and i[order[hi]] == i[order[lo]]:
+            hi += 1
+        for a in range(lo, hi):
+            x = order[a]
+            ok = True
+            for b in range(lo, a):
+                y = order[b]
+                if keep[y] and j[x] <= j[y] + span[y] and j[y] <= j[x] + span[x]:
+                    ok = False
+                    break
+            keep[x] = ok
+        lo = hi
+
+
+@dataclass
+class PairMatches:
+    """Matches of the windows of clip A at places of clip B: parallel arrays, sorted
+    by window, then distance, then place."""
+
+    window_row: np.ndarray     # i: first row of A's window
+    place_row: np.ndarray      # j: first row of the path in B
+    span: np.ndarray           # rows from the path's first to its last, minus nothing: last − first
+    relation: np.ndarray       # relation code
+    tempo: np.ndarray          # float: B's phrase is this many times as fast
+    distance: np.ndarray       # mean paper distance
+    pairs: int = 0             # (moving window, start) pairs there were
+    scanned: int = 0           # of them, in tile pairs the pruning kept
+    extra: dict = field(default_factory=dict)
+
+    @classmethod
+    def empty(cls, pairs: int = 0) -> "PairMatches":
+        z = np.zeros(0, np.int64)
+        return cls(z, z.copy(), z.copy(), z.copy(), np.zeros(0), np.zeros(0), pairs, 0)
+
+    def __len__(self) -> int:
+        return int(self.window_row.size)
+
+
+def pair_matches(a: np.ndarray, summary_a: ClipSummary, b: np.ndarray, summary_b: ClipSummary,
+                 twins: np.ndarray, params: RecurrenceParams, same: bool) -> PairMatches:
+    """Every match of a window of A at a place of B (the module docstring's rules).
+    a (Na, J, 4), b (Nb, J, 4); ``same``: A and B are one clip."""
+    pos, spans = path_positions(params.window, params.tempos)
+    pairs = int(summary_a.moving.sum()) * b.shape[0]
+    qt, tt, flags = surviving_tiles(summary_a, summary_b, params)
+    h = params.tile
+    if qt.size == 0:
+        return PairMatches.empty(pairs)
+    moving_per_tile = np.add.reduceat(summary_a.moving.astype(np.int64),
+                                      np.arange(0, summary_a.moving.size, h)) \
+        if summary_a.moving.size else np.zeros(0, np.int64)
+    starts_per_tile = np.minimum(h, b.shape[0] - tt * h)
+    scanned = int((moving_per_tile[qt] * starts_per_tile).sum())
+    a64 = np.ascontiguousarray(a, dtype=np.float64)
+    am = np.ascontiguousarray(mirror_states(a64, twins))
+    b64 = np.ascontiguousarray(b, dtype=np.float64)
+    capacity = max(1024, 4 * qt.size * h)
+    while True:
+        buffers = (np.empty(capacity, np.int64), np.empty(capacity, np.int64),
+                   np.empty(capacity, np.int64), np.empty(capacity, np.int64), np.empty(capacity))
+        count = _scan_tiles(a64, am, b64, qt.astype(np.int64), tt.astype(np.int64), flags, h,
+                            params.window, pos, spans, summary_a.moving, same, params.limit,
+                            *buffers)
+        if count <= capacity:
+            break
+        capacity = count
+    i, j, code, t, d = (x[:count] for x in buffers)
+    span = spans[t]
+    order = np.lexsort((j, d, i))
+    keep = np.zeros(count, np.bool_)
+    _keep_apart(i, j, span, order, keep)
+    order = order[keep[order]]
+    tempos = np.asarray(params.tempos, dtype=np.float64)
+    return PairMatches(i[order], j[order], span[order], code[order], tempos[t[order]], d[order],
+                       pairs, scanned)
