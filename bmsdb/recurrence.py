@@ -26,10 +26,12 @@ The pruning is exact (tests/naive_discovery.py scans every pair). Windows are
 summarised by piecewise means of the chordal embedding (PAA): for a match,
 Σₘ‖e(aₘ) − e(bₘ)‖² = 2W(1 − mean chordal similarity) ≤ 2W(1 − (1 − limit)²)
 (the chordal similarity is at least the square of the paper one, by Jensen), and
-Σ_blocks Bₖ‖ēₖ − f̄ₖ‖² never exceeds the left side. Tiles of consecutive starts
-get a centre and a radius, so a pair of tiles whose centres lie further apart
-than that bound plus both radii holds no match and is skipped whole; the other
-tile pairs are scanned exactly by a compiled kernel (float64).
+Σ_blocks Bₖ‖ēₖ − f̄ₖ‖² never exceeds the left side. Each path start keeps the
+mean of its summaries over every tempo and the radius that holds them all, so
+one matrix product per relation (BLAS) rules out every (window, start) pair
+further apart than that bound plus the radius; the pairs left are scanned
+exactly, in tiles, by a compiled kernel (float64) that stops a path as soon as
+its distance so far exceeds what a kept path may have.
 """
 from __future__ import annotations
 
@@ -167,90 +169,52 @@ def _paa(e: np.ndarray, offsets: np.ndarray, starts: int, window: int, blocks: i
     return out.reshape(starts, blocks * d)
 
 
-def _tiles(vectors: np.ndarray, valid: np.ndarray, tile: int):
-    """Centre (mean of the valid rows) and radius of each tile of ``tile`` rows."""
-    n = vectors.shape[0]
-    count = -(-n // tile)
-    centres = np.zeros((count, vectors.shape[1]), np.float32)
-    weight = np.zeros(count)
-    for t in range(count):
-        rows = valid[t * tile:(t + 1) * tile]
-        if rows.any():
-            centres[t] = vectors[t * tile:(t + 1) * tile][rows].mean(axis=0)
-            weight[t] = rows.sum()
-    return centres, weight > 0
-
-
-def _radii(centres, vectors_valid_pairs, tile, count):
-    radii = np.zeros(count, np.float32)
-    for vectors, valid in vectors_valid_pairs:
-        tile_of = np.arange(vectors.shape[0]) // tile
-        dist = np.linalg.norm(vectors - centres[tile_of], axis=1)
-        dist[~valid] = 0.0
-        np.maximum.at(radii, tile_of, dist)
-    return radii
-
-
 @dataclass
 class ClipSummary:
     """What the pruning knows of one clip, computed once and used against every
-    other clip: query tiles (window starts) and target tiles (path starts,
-    forward and reversed, over every tempo)."""
+    other clip: each window's PAA vector (and its mirror image's), and at each
+    path start the mean PAA vector over every tempo with the radius that holds
+    them all, forward and reversed."""
 
     rows: int
-    moving: np.ndarray                 # (windows,) bool
-    query_centres: np.ndarray          # (Tq, D) float32
-    query_mirrored: np.ndarray         # (Tq, D) the centres of the mirrored windows
-    query_radii: np.ndarray            # (Tq,)
-    query_live: np.ndarray             # (Tq,) bool: the tile holds a moving window
-    target_centres: np.ndarray         # (2, Tt, D) forward, reversed
-    target_radii: np.ndarray           # (2, Tt)
-    target_live: np.ndarray            # (2, Tt) bool
+    moving: np.ndarray        # (windows,) bool
+    windows: np.ndarray       # (windows, D) float32
+    mirrored: np.ndarray      # (windows, D) float32
+    starts: np.ndarray        # (2, rows, D) float32: forward, reversed
+    radii: np.ndarray         # (2, rows) float32 (−1: no path starts there)
 
 
 def summarise_clip(states: np.ndarray, twins: np.ndarray, params: RecurrenceParams) -> ClipSummary:
-    """The clip's tiles for the pruning. states (N, J, 4)."""
-    w, k, h = params.window, params.blocks, params.tile
+    """The clip's summaries for the pruning. states (N, J, 4)."""
+    w, k = params.window, params.blocks
     n = states.shape[0]
     e = embed(np.asarray(states, dtype=np.float32), dtype=np.float32)
-    moving = moving_windows(states, w, params.limit)
-    windows = moving.size
     d = e.shape[1]
-    if windows:
-        u = _paa(e, np.arange(w), windows, w, k)
-        qc, qlive = _tiles(u, moving, h)
-        qr = _radii(qc, [(u, moving)], h, qc.shape[0])
-    else:
-        qc, qlive, qr = np.zeros((0, k * d), np.float32), np.zeros(0, bool), np.zeros(0, np.float32)
+    moving = moving_windows(states, w, params.limit)
+    u = _paa(e, np.arange(w), moving.size, w, k) if moving.size else np.zeros((0, k * d), np.float32)
     index, sign = mirror_embedding_permutation(twins)
     full_index = (np.arange(k)[:, None] * d + index[None, :]).ravel()
-    qm = qc[:, full_index] * np.tile(sign, k).astype(np.float32)
+    um = u[:, full_index] * np.tile(sign, k).astype(np.float32)
     pos, spans = path_positions(w, params.tempos)
-    count = -(-n // h)
-    tc = np.zeros((2, count, k * d), np.float32)
-    tr = np.zeros((2, count), np.float32)
-    tlive = np.zeros((2, count), bool)
+    centres = np.zeros((2, n, k * d), np.float32)
+    radii = np.full((2, n), -1.0, np.float32)
     for direction in range(2):
-        variants = []
-        for t, span in enumerate(spans):
-            starts = n - int(span)
-            if starts <= 0:
-                continue
-            v = _paa(e, pos[direction, t], starts, w, k)
-            full = np.zeros((n, k * d), np.float32)
-            full[:starts] = v
-            valid = np.zeros(n, bool)
-            valid[:starts] = True
-            variants.append((full, valid))
+        variants = [(int(n - span), _paa(e, pos[direction, t], n - int(span), w, k))
+                    for t, span in enumerate(spans) if n - int(span) > 0]
         if not variants:
             continue
-        total = sum(v * valid[:, None] for v, valid in variants)
-        weight = sum(valid.astype(np.float32) for _, valid in variants)
-        mean = np.where(weight[:, None] > 0, total / np.maximum(weight, 1)[:, None], 0)
-        centres, live = _tiles(mean, weight > 0, h)
-        tc[direction], tlive[direction] = centres, live
-        tr[direction] = _radii(centres, variants, h, count)
-    return ClipSummary(n, moving, qc, qm, qr, qlive, tc, tr, tlive)
+        count = np.zeros(n, np.float32)
+        for starts, v in variants:
+            centres[direction, :starts] += v
+            count[:starts] += 1
+        live = count > 0
+        centres[direction, live] /= count[live, None]
+        radius = np.zeros(n, np.float32)
+        for starts, v in variants:
+            np.maximum(radius[:starts], np.linalg.norm(v - centres[direction, :starts], axis=1),
+                       out=radius[:starts])
+        radii[direction] = np.where(live, radius, -1.0)
+    return ClipSummary(n, moving, u, um, centres, radii)
 
 
 def _tile_bound(window: int, limit: float) -> float:
@@ -258,34 +222,46 @@ def _tile_bound(window: int, limit: float) -> float:
     return float(np.sqrt(2.0 * window * (1.0 - (1.0 - limit) ** 2))) * (1 + _SUMMARY_SLACK) + _SUMMARY_SLACK
 
 
-def _pair_dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    if a.shape[0] == 0 or b.shape[0] == 0:
-        return np.full((a.shape[0], b.shape[0]), np.inf, np.float32)
-    sq = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2.0 * (a @ b.T)
-    return np.sqrt(np.maximum(sq, 0.0))
+#: rows of windows compared with every start at once (bounds the filter's memory)
+_FILTER_ROWS = 2048
 
 
-def surviving_tiles(qa: ClipSummary, tb: ClipSummary, params: RecurrenceParams):
-    """Tile pairs that may hold a match, per relation: (query tile, target tile,
-    relation flags (bit r for relation code r)) arrays."""
+def candidate_flags(qa: ClipSummary, tb: ClipSummary, params: RecurrenceParams) -> np.ndarray:
+    """For every (window of A, start in B): bit r set when relation code r may
+    match there (the PAA bound, module docstring). -> (windows, rows) uint8."""
     bound = _tile_bound(params.window, params.limit)
-    flags = np.zeros((qa.query_centres.shape[0], tb.target_centres.shape[1]), np.int64)
+    flags = np.zeros((qa.windows.shape[0], tb.rows), np.uint8)
+    norms = {False: (qa.windows ** 2).sum(1), True: (qa.mirrored ** 2).sum(1)}
+    moving = qa.moving[:, None]
     for code in params.codes:
-        mirrored, reversed_ = RELATION_TABLE[code].mirrored, RELATION_TABLE[code].reversed
-        centres = qa.query_mirrored if mirrored else qa.query_centres
-        direction = int(reversed_)
-        dist = _pair_dist(centres, tb.target_centres[direction])
-        ok = dist <= bound + qa.query_radii[:, None] + tb.target_radii[direction][None, :]
-        ok &= qa.query_live[:, None] & tb.target_live[direction][None, :]
-        flags[ok] |= 1 << int(code)
-    q, t = np.nonzero(flags)
-    return q, t, flags[q, t]
+        rel = RELATION_TABLE[code]
+        vectors = qa.mirrored if rel.mirrored else qa.windows
+        direction = int(rel.reversed)
+        centres, radii = tb.starts[direction], tb.radii[direction]
+        cn = (centres ** 2).sum(1)
+        reach = np.where(radii >= 0, (bound + radii) ** 2, -1.0)[None, :]
+        for lo in range(0, vectors.shape[0], _FILTER_ROWS):
+            hi = min(lo + _FILTER_ROWS, vectors.shape[0])
+            sq = norms[rel.mirrored][lo:hi, None] + cn[None, :] - 2.0 * (vectors[lo:hi] @ centres.T)
+            ok = (sq <= reach) & moving[lo:hi]
+            flags[lo:hi][ok] |= np.uint8(1 << int(code))
+    return flags
+
+
+def surviving_tiles(flags: np.ndarray, tile: int):
+    """Tiles of (windows, starts) holding a candidate: (query tile, target tile) arrays."""
+    nq, nt = -(-flags.shape[0] // tile), -(-flags.shape[1] // tile)
+    padded = np.zeros((nq * tile, nt * tile), bool)
+    padded[:flags.shape[0], :flags.shape[1]] = flags != 0
+    any_ = padded.reshape(nq, tile, nt, tile).any(axis=(1, 3))
+    return np.nonzero(any_)
 
 
 # ---- the exact scan of surviving tiles -----------------------------------------------
 @njit(cache=True, nogil=True)
 def _scan_tiles(a, am, b, qtiles, ttiles, flags, tile, window, pos, spans, moving, same,
                 limit, out_i, out_j, out_code, out_tempo, out_d):  # pragma: no cover - compiled
+    # flags (windows, rows) uint8: the relations the pruning left at each pair
     na, nj_, _ = a.shape
     nb = b.shape[0]
     n_windows = moving.shape[0]
@@ -301,7 +277,10 @@ def _scan_tiles(a, am, b, qtiles, ttiles, flags, tile, window, pos, spans, movin
     for p in range(qtiles.shape[0]):
         i0 = qtiles[p] * tile
         j0 = ttiles[p] * tile
-        f = flags[p]
+        f = 0
+        for ii in range(min(tile, n_windows - i0)):
+            for jj in range(min(tile, nb - j0)):
+                f |= flags[i0 + ii, j0 + jj]
         ri = min(rows_q, na - i0)
         rj = min(rows_t, nb - j0)
         for side in range(2):
@@ -325,11 +304,14 @@ def _scan_tiles(a, am, b, qtiles, ttiles, flags, tile, window, pos, spans, movin
                 j = j0 + jj
                 if j >= nb:
                     break
+                fij = flags[i, j]
+                if fij == 0:
+                    continue
                 best = 2.0
                 best_code = -1
                 best_t = -1
                 for code in range(4):
-                    if (f >> code) & 1 == 0:
+                    if (fij >> code) & 1 == 0:
                         continue
                     side = code >> 1
                     direction = code & 1
@@ -399,7 +381,7 @@ class PairMatches:
     tempo: np.ndarray          # float: B's phrase is this many times as fast
     distance: np.ndarray       # mean paper distance
     pairs: int = 0             # (moving window, start) pairs there were
-    scanned: int = 0           # of them, in tile pairs the pruning kept
+    scanned: int = 0           # of them, those the pruning left to the exact scan
     extra: dict = field(default_factory=dict)
 
     @classmethod
@@ -417,15 +399,12 @@ def pair_matches(a: np.ndarray, summary_a: ClipSummary, b: np.ndarray, summary_b
     a (Na, J, 4), b (Nb, J, 4); ``same``: A and B are one clip."""
     pos, spans = path_positions(params.window, params.tempos)
     pairs = int(summary_a.moving.sum()) * b.shape[0]
-    qt, tt, flags = surviving_tiles(summary_a, summary_b, params)
+    flags = candidate_flags(summary_a, summary_b, params)
+    scanned = int(np.count_nonzero(flags))
     h = params.tile
+    qt, tt = surviving_tiles(flags, h)
     if qt.size == 0:
         return PairMatches.empty(pairs)
-    moving_per_tile = np.add.reduceat(summary_a.moving.astype(np.int64),
-                                      np.arange(0, summary_a.moving.size, h)) \
-        if summary_a.moving.size else np.zeros(0, np.int64)
-    starts_per_tile = np.minimum(h, b.shape[0] - tt * h)
-    scanned = int((moving_per_tile[qt] * starts_per_tile).sum())
     a64 = np.ascontiguousarray(a, dtype=np.float64)
     am = np.ascontiguousarray(mirror_states(a64, twins))
     b64 = np.ascontiguousarray(b, dtype=np.float64)

@@ -24,39 +24,58 @@ def naive_moving(states, window, limit):
 
 
 def naive_pair_matches(a, b, twins, window, tempos, codes, limit, same):
-    """[(i, j, span, code, tempo, distance)] for one ordered pair of clips."""
+    """[(i, j, span, code, tempo, distance)] for one ordered pair of clips: every
+    window of a against every start of b, every relation and tempo."""
     a = np.asarray(a, np.float64)
     b = np.asarray(b, np.float64)
     sims = {False: naive_similarity(a, b), True: naive_similarity(mirror_states(a, twins), b)}
     moving = naive_moving(a, window, limit)
+    nb = b.shape[0]
     out = []
     for i in range(a.shape[0] - window + 1):
         if not moving[i]:
             continue
-        found = []
-        for j in range(b.shape[0]):
-            best = None
-            for code in range(4):
-                if code not in codes:
-                    continue
-                mirrored, reversed_ = bool(code & 2), bool(code & 1)
-                for t, tempo in enumerate(tempos):
-                    fwd = [int(np.rint(m / tempo)) for m in range(window)]
-                    span = fwd[-1]
-                    if j + span >= b.shape[0]:
-                        continue
-                    if same and j <= i + window - 1 and i <= j + span:
-                        continue
-                    rows = [j + (span - p if reversed_ else p) for p in fwd]
-                    d = 1.0 - np.mean([sims[mirrored][i + m, rows[m]] for m in range(window)])
-                    if best is None or d < best[0] - 1e-12:
-                        best = (d, code, tempo, span)
-            if best is not None and best[0] <= limit:
-                found.append((best[0], j, best[1], best[2], best[3]))
-        found.sort()
+        best = np.full(nb, np.inf)
+        best_code = np.full(nb, -1)
+        best_tempo = np.zeros(nb)
+        best_span = np.zeros(nb, int)
+        for code in range(4):
+            if code not in codes:
+                continue
+            mirrored, reversed_ = bool(code & 2), bool(code & 1)
+            for tempo in tempos:
+                fwd = np.array([int(np.rint(m / tempo)) for m in range(window)])
+                span = int(fwd[-1])
+                offsets = span - fwd if reversed_ else fwd
+                j = np.arange(max(nb - span, 0))
+                d = 1.0 - sims[mirrored][i + np.arange(window)[None, :],
+                                         j[:, None] + offsets[None, :]].mean(axis=1)
+                if same:   # a place in the window's own clip may not overlap it
+                    d[(j <= i + window - 1) & (i <= j + span)] = np.inf
+                better = d < best[j] - 1e-12
+                jb = j[better]
+                best[jb], best_code[jb], best_tempo[jb], best_span[jb] = d[better], code, tempo, span
+        found = sorted((best[j], j) for j in range(nb) if best_code[j] >= 0 and best[j] <= limit)
         kept = []
-        for d, j, code, tempo, span in found:
-            if all(j > kj + ks or kj > j + span for _, kj, _, _, ks in kept):
-                kept.append((d, j, code, tempo, span))
-        out += [(i, j, span, code, tempo, d) for d, j, code, tempo, span in kept]
+        for d, j in found:
+            if all(j > kj + best_span[kj] or kj > j + best_span[j] for kj in kept):
+                kept.append(j)
+        out += [(i, j, int(best_span[j]), int(best_code[j]), float(best_tempo[j]), float(best[j]))
+                for j in kept]
     return out
+
+
+def naive_match_table(states: dict, twins, window, tempos, codes, limit):
+    """Every ordered pair of clips of an archive, as a MatchTable."""
+    from bmsdb.families import MatchTable
+    rows = []
+    for a in states:
+        for b in states:
+            rows += [(a, i, b, j, span, code, tempo, d) for i, j, span, code, tempo, d in
+                     naive_pair_matches(states[a], states[b], twins, window, tempos, codes, limit,
+                                        a == b)]
+    if not rows:
+        return MatchTable.empty()
+    cols = list(zip(*rows))
+    ints = [np.array(c, np.int64) for c in cols[:6]]
+    return MatchTable(*ints, np.array(cols[6], float), np.array(cols[7], float)).sorted()

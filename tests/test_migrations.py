@@ -20,7 +20,7 @@ from conftest import FIXTURES, ROOT
 from test_archive_support import folder_digest, pg_url, same_bits  # noqa: F401
 
 TABLES = {"archive_info", "subjects", "skeletons", "clips", "segments", "motif_labels",
-          "descriptors", "symmetry"}
+          "descriptors", "symmetry", "discovery_runs", "families", "family_members"}
 HEAD = "0004"
 
 
