@@ -70,6 +70,10 @@ echo "== across rigs: the same CMU trial as iClone BVH (002_01) finds the walk o
 "$BIN/bmsdb" --store "$OUT/archive" export 07_01 --format bvh -o "$OUT/07_01.bvh"
 echo "the AMC walk 07_01 exported as BVH: $OUT/07_01.bvh"
 echo
+echo "== discovery: what recurs across the whole archive, plain, mirrored, reversed, re-timed =="
+"$BIN/bmsdb" --store "$OUT/archive" discover --min-length 0.6
+"$BIN/bmsdb" --store "$OUT/archive" families ls
+echo
 echo "== splice points and a motion graph: 07_01, its mirror image, 09_06 =="
 "$BIN/bmsdb" splice fixtures/cmu/07_01.amc fixtures/cmu/07_01.amc --mirrored --top 10
 echo "(07_01 into itself a stride on, and into its mirror image half a stride on)"

@@ -86,7 +86,7 @@ def register(app: typer.Typer) -> None:
                     ["id", "members", "length_s", "relations", "first", "clips"])
 
     @families_app.command("show")
-    def families_show(ctx: typer.Context, family_id: int = typer.Argument(..., metavar="ID"),
+    def families_show(ctx: typer.Context, family_id: int = typer.Argument(..., help="A family id, as families ls shows it."),
                       json: bool = typer.Option(False, "--json", help="Print JSON.")):
         """One family: each member's clip, frames, seconds, relation to the first
         member, tempo and distance in degrees."""
