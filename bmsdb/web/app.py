@@ -224,12 +224,33 @@ def create_app(service: BrowserService, *, warm: bool = False,
     def motif_table(request: Request):
         return JSONResponse(service.motif_table())
 
+    def relation_table(request: Request):
+        return JSONResponse(service.relation_table())
+
+    def families(request: Request):
+        return JSONResponse(service.families(
+            min_members=_int(request, "min_members", 2), relation=_text(request, "relation"),
+            clip=_text(request, "clip")))
+
+    def family(request: Request):
+        text = request.path_params["id"]
+        try:
+            family_id = int(text)
+        except ValueError:
+            raise ParameterError(f"a family id is a whole number, got {text!r}") from None
+        return JSONResponse(service.family(family_id))
+
+    def clip_families(request: Request):
+        name = _name(request)
+        return JSONResponse({"clip": name, "families": service.clip_families(name)})
+
     def no_favicon(request: Request):
         return Response(status_code=204)
 
     routes = [
         Route("/", page("index.html")),
         Route("/clip/{name}", page("clip.html")),
+        Route("/families", page("families.html")),
         Route("/favicon.ico", no_favicon),
         Route("/api/status", status),
         Route("/api/motifs", motif_table),
@@ -240,6 +261,10 @@ def create_app(service: BrowserService, *, warm: bool = False,
         Route("/api/clips/{name}/poses", poses),
         Route("/api/clips/{name}/distance", distance),
         Route("/api/clips/{name}/motifs", motifs),
+        Route("/api/clips/{name}/families", clip_families),
+        Route("/api/relations", relation_table),
+        Route("/api/families", families),
+        Route("/api/families/{id}", family),
         Route("/api/query/phrase", phrase),
         Route("/api/cross", cross_info),
         Route("/api/cross.png", cross_png),

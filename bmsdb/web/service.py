@@ -44,11 +44,14 @@ import numpy as np
 from PIL.PngImagePlugin import PngInfo
 
 from ..archive import _clip_dict as clip_record
+from ..discovery import family as stored_family
+from ..discovery import family_list, last_run
 from ..errors import BmsdbError, NotFoundError, ParameterError
 from ..kinematics import mirror_states
 from ..motifs import MOTIF_TABLE, MOTIFS, analyse_clip
 from ..poses import direction_states
 from ..picture import MAX_SIDE, ContrastMap, block_for, render_spectra, states_picture
+from ..recurrence import RELATION_TABLE
 from ..retrieval import clip_motifs, phrase_query
 from ..spectra import block_mean_spectra, clip_states, equivalent_angle, frame_distances
 from ..store.symmetry_rows import stored_symmetry
@@ -408,6 +411,7 @@ class BrowserService:
         info = _public(self.archive.describe(name))
         with self.archive.catalogue.session() as s:  # a gait's symmetry figures, or None
             info["symmetry"] = stored_symmetry(s, [name]).get(name)
+        info["families"] = self.clip_families(name)   # None: no discovery run yet
         info.update({
             "skeleton_bones": list(view.bones), "parents": view.parents.tolist(),
             "bone_twins": view.bone_twins.tolist(), "joints": list(view.joints),
@@ -523,6 +527,48 @@ class BrowserService:
         """The motif vocabulary the page draws with: name, colour, help, descriptor slots."""
         return {"motifs": [{"name": k.name, "colour": k.colour, "help": k.help,
                             "descriptor_slots": list(k.descriptor_slots)} for k in MOTIF_TABLE]}
+
+    # ---- families (found by ``bmsdb discover``, read from the catalogue) ----------------
+    @staticmethod
+    def relation_table() -> dict:
+        """The relations of a family member to its first member, as the page names,
+        explains and draws them (one table in the library: bmsdb.recurrence)."""
+        return {"relations": [{"code": r.code, "name": r.name, "mirrored": r.mirrored,
+                               "reversed": r.reversed, "help": r.help} for r in RELATION_TABLE]}
+
+    def families(self, *, min_members: int = 2, relation: str | None = None,
+                 clip: str | None = None) -> dict:
+        """The stored families, biggest first, filtered as ``bmsdb families ls``
+        filters them, with the run that found them (None: discovery never ran)."""
+        if min_members < 1:
+            raise ParameterError(f"min_members must be at least 1, got {min_members}")
+        if clip is not None:
+            clip = self.key(clip).name   # an unknown clip is a 404, not an empty list
+        found = family_list(self.archive, min_members, relation, clip)
+        return {"families": found, "count": len(found), "run": last_run(self.archive),
+                "filters": {"min_members": min_members, "relation": relation, "clip": clip}}
+
+    def family(self, family_id: int) -> dict:
+        """One stored family with all its members; NotFoundError for an unknown id."""
+        if not 0 < family_id < 2 ** 63:   # what the catalogue's ids can be
+            raise NotFoundError(f"no family {family_id}")
+        try:
+            return stored_family(self.archive, family_id)
+        except ParameterError as exc:
+            raise NotFoundError(str(exc)) from None
+
+    def clip_families(self, name: str) -> list[dict] | None:
+        """The families a clip has members in, each with the clip's own members
+        (``here``); None when discovery has never run on the archive."""
+        name = self.key(name).name
+        if last_run(self.archive) is None:
+            return None
+        out = []
+        for fam in family_list(self.archive, 1, None, name):
+            here = [{**m, "index": k} for k, m in enumerate(fam["members"]) if m["clip"] == name]
+            out.append({"id": fam["id"], "size": fam["size"], "length_s": fam["length_s"],
+                        "relations": fam["relations"], "first": fam["members"][0], "here": here})
+        return out
 
     # ---- queries ---------------------------------------------------------------------
     def phrase(self, name: str, start: int, end: int, *, reflected: bool = False,

@@ -62,10 +62,12 @@ async function load() {
   const tri = loadSpectrum(page.figures.tri, spectrumUrl("triangle"));
   const sq = loadSpectrum(page.figures.sq, spectrumUrl("square"));
   const motifs = Promise.all([bmsdb.json(`${api}/motifs`), bmsdb.loadMotifs()]).then(([m]) => m);
+  const relations = bmsdb.loadRelations().catch(() => null);
   try {
     page.info = await info;
     showHeader(page.info);
     showSymmetry(page.info);
+    relations.then(() => showFamilies(page.info));
     page.poses = makePoses(...(await poses));
     initPlayer();
     window.bmsdbTimings.player = performance.now();
@@ -135,6 +137,35 @@ function showSymmetry(info) {
     bar.append(fill);
     row.insertCell().textContent = `${p.symmetry.toFixed(2)} (${p.ci[0].toFixed(2)}–${p.ci[1].toFixed(2)})`;
   }
+}
+
+// the families (bmsdb discover) with members in this clip, each linking to the
+// families page; a member's button selects its stretch here
+function showFamilies(info) {
+  const families = info.families;
+  if (families === null || families === undefined) return;   // discovery has not run
+  $("families-box").hidden = false;
+  $("families-summary").textContent = families.length
+    ? `In ${families.length} famil${families.length === 1 ? "y" : "ies"} of recurring phrases:`
+    : "In no family of recurring phrases.";
+  const list = $("families-list");
+  list.replaceChildren(...families.map((f) => {
+    const chips = bmsdb.el("span", { class: "chips" });
+    for (const r of bmsdb.RELATIONS.filter((n) => f.relations.includes(n))) chips.append(bmsdb.relationChip(r));
+    const here = bmsdb.el("span", { class: "family-here" }, "here: ");
+    for (const m of f.here) {
+      here.append(bmsdb.el("button", {
+        type: "button", class: "member-button", dataset: { start: m.start, end: m.end },
+        title: m.index === 0 ? "the family's first member" : `${m.relation} of the first member (${f.first.clip} `
+          + `${f.first.start_s.toFixed(2)}–${f.first.end_s.toFixed(2)} s)`,
+        text: `${m.start_s.toFixed(2)}–${m.end_s.toFixed(2)} s` + (m.index === 0 ? " (first)" : ` (${m.relation})`),
+        onclick: () => { if (page.poses) { setSelection(m.start, m.end); setFrame(m.start); } },
+      }));
+    }
+    return bmsdb.el("li", { dataset: { family: f.id } },
+      bmsdb.el("a", { class: "family-link", href: bmsdb.familyPage(f.id), text: `Family ${f.id}` }),
+      ` · ${f.size} members · ${bmsdb.seconds(f.length_s)} `, chips, here);
+  }));
 }
 
 async function otherPoses(name) {

@@ -87,6 +87,51 @@ const bmsdb = {
 
   motifLabel(m) { return m.replace(/_/g, " "); },
 
+  // The relations of a family member to the family's first member, as the
+  // server's /api/relations serves them (bmsdb.recurrence's table): names in
+  // order, whether each is mirrored and/or reversed, help.
+  RELATIONS: [],
+  RELATION_INFO: {},
+  loadRelations() {
+    if (!this.relationTable) {
+      this.relationTable = this.json("/api/relations").then((table) => {
+        for (const r of table.relations) {
+          this.RELATIONS.push(r.name);
+          this.RELATION_INFO[r.name] = r;
+        }
+        return table.relations;
+      });
+    }
+    return this.relationTable;
+  },
+
+  // A relation as a chip: drawn red when the same side leads (as Z), cyan when
+  // mirrored (as Z*), outlined when reversed; its help as the tooltip.
+  relationChip(name) {
+    const r = this.RELATION_INFO[name] || {};
+    return this.el("span", {
+      class: ["chip", "rel", r.mirrored ? "mirrored" : "same-side", r.reversed ? "reversed" : ""].join(" ").trim(),
+      title: r.help || "", dataset: { relation: name }, text: name,
+    });
+  },
+
+  familyPage(id) { return `/families#family=${encodeURIComponent(id)}`; },
+
+  // The pages of the main navigation, put in each page's header from here (one
+  // list for every page): path, label.
+  PAGES: [["/", "Archive"], ["/families", "Families"]],
+  navigation() {
+    const header = document.querySelector("body > header");
+    if (!header || header.querySelector("nav.nav")) return;
+    const here = location.pathname;
+    const nav = this.el("nav", { class: "nav", "aria-label": "pages" });
+    for (const [path, label] of this.PAGES) {
+      const current = path === "/" ? here === "/" : here === path || here.startsWith(`${path}/`);
+      nav.append(this.el("a", { href: path, text: label, "aria-current": current ? "page" : null }));
+    }
+    header.append(nav);
+  },
+
   showError(where, error) {
     const box = typeof where === "string" ? document.getElementById(where) : where;
     if (!box) return;
@@ -95,3 +140,5 @@ const bmsdb = {
     box.hidden = false;
   },
 };
+
+bmsdb.navigation();
