@@ -4,7 +4,8 @@
     nice .venv/bin/python bench/bench_discover.py [--cmu ../shared/mocap/cmu] [--shared-clips 34]
         [--bandai /work/data/bandai --bandai-clips 100 [--bandai-pick first|spread]]
         [--variants-frames 100000] [--sections shared,bandai,variants]
-        [--workers 1,2] [--anchor-pairs 6] [--anchor-dims 130] [--json out.json]
+        [--workers 1,2] [--anchor-pairs 6] [--anchor-dims 130] [--anchor-repeat 2]
+        [--no-malloc-trim] [--json out.json]
 
 Sections, each with a size option so that it can be run at a size that finishes:
 
@@ -31,7 +32,11 @@ pinned to one thread as each Dask worker is; 2 workers: a Dask LocalCluster via
 (always serial); numba compilation is done before timing. Discovery's cost
 grows with the square of the rows: extrapolations scale the measured cost per
 (moving window, place) pair by (rows / rows measured)², assuming the sample's
-pruning holds at full size; they are not measurements.
+pruning holds at full size; they are not measurements. ``--no-malloc-trim`` is
+a diagnosis: Dask starts its workers with ``MALLOC_TRIM_THRESHOLD_`` set, which
+turns off glibc's dynamic mmap threshold, so every large temporary array is
+mapped and faulted in afresh; the option takes it out of the workers'
+environment to show what that costs.
 
 Anchor: ``stumpy.aamp(T_A, m, T_B, ignore_trivial=False)`` with m = the window
 (31 rows at 30 Hz) on the chordal embedding (``bmsdb.spectra.metrics.embed``,
@@ -193,7 +198,18 @@ def table_digest(table) -> str:
     return h.hexdigest()[:12]
 
 
-def child(npz: Path, workers: int, out: Path) -> int:
+def dask_worker_environ() -> dict:
+    import dask
+    import distributed  # noqa: F401 - loads its configuration
+    return dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+
+
+def child(npz: Path, workers: int, out: Path, no_malloc_trim: bool) -> int:
+    if workers > 1 and no_malloc_trim:
+        import dask
+        env = dask_worker_environ()
+        env.pop("MALLOC_TRIM_THRESHOLD_", None)
+        dask.config.set({"distributed.nanny.pre-spawn-environ": env})
     states = load_states(npz)
     rp = DiscoveryParams().recurrence()
     ids = sorted(states)
@@ -205,11 +221,13 @@ def child(npz: Path, workers: int, out: Path) -> int:
     form_families(t, warm, SLOT_TWINS, rp.window, rp.limit)
     if workers > 1:
         import dask.distributed  # noqa: F401 - the import is not part of the work
+    cpu0, load0 = _cpu_seconds(), os.getloadavg()[0]
     t0 = time.perf_counter()
     table, window_pairs, scanned = compute_matches(states, SLOT_TWINS, rp, pairs, workers=workers)
     t1 = time.perf_counter()
     families = form_families(table, states, SLOT_TWINS, rp.window, rp.limit)
     t2 = time.perf_counter()
+    cpu = _cpu_seconds() - cpu0
     self_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     child_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     overhead = None
@@ -230,14 +248,21 @@ def child(npz: Path, workers: int, out: Path) -> int:
               "matches": len(table), "families": len(families),
               "members": int(sum(len(f.members) for f in families)),
               "matches_s": t1 - t0, "families_s": t2 - t1, "seconds": t2 - t0,
-              "cluster_overhead_s": overhead, "maxrss_self_mb": self_mb,
+              "cluster_overhead_s": overhead, "cpu_s": cpu, "cores_used": cpu / (t2 - t0),
+              "load_average": [load0, os.getloadavg()[0]], "maxrss_self_mb": self_mb,
               "maxrss_children_mb": child_mb, "digest": table_digest(table),
               "threads": {v: os.environ.get(v) for v in THREAD_VARS}}
     out.write_text(json.dumps(result))
     return 0
 
 
-def measure(states: dict, workers: int, tmp: Path) -> dict:
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and of its children that have ended (the Dask workers)."""
+    return sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_SELF),
+                                                 resource.getrusage(resource.RUSAGE_CHILDREN)))
+
+
+def measure(states: dict, workers: int, tmp: Path, no_malloc_trim: bool = False) -> dict:
     npz = tmp / "states.npz"
     if not npz.exists():
         save_states(states, npz)
@@ -246,14 +271,17 @@ def measure(states: dict, workers: int, tmp: Path) -> dict:
     if workers == 1:
         env.update({v: "1" for v in THREAD_VARS})
     subprocess.run([sys.executable, __file__, "--child", os.fspath(npz), "--child-workers", str(workers),
-                    "--child-out", os.fspath(out)], check=True, env=env, cwd=ROOT)
+                    "--child-out", os.fspath(out)] + (["--no-malloc-trim"] if no_malloc_trim else []),
+                   check=True, env=env, cwd=ROOT)
     return json.loads(out.read_text())
 
 
 # ---- the anchor ---------------------------------------------------------------------------
-def anchor(states: dict, m: int, pairs: int, dims: int, seed: int) -> dict | None:
+def anchor(states: dict, m: int, pairs: int, dims: int, seed: int, repeat: int) -> dict | None:
     """stumpy.aamp AB-joins, per embedding dimension, on a random sample of ordered
-    clip pairs, for the four relations; scaled to every ordered pair."""
+    clip pairs, for the four relations (the best of ``repeat`` runs of each: stumpy's
+    threads suffer badly when other processes load the machine); scaled to every
+    ordered pair."""
     try:
         import numba
         import stumpy
@@ -278,17 +306,21 @@ def anchor(states: dict, m: int, pairs: int, dims: int, seed: int) -> dict | Non
             mirrored, reversed_ = name.startswith("mirrored"), name.endswith("reversed")
             cols_a = [np.ascontiguousarray(ea[mirrored][:, d], dtype=np.float64) for d in chosen]
             cols_b = [np.ascontiguousarray(eb[reversed_][:, d], dtype=np.float64) for d in chosen]
-            t = time.perf_counter()
-            for ta, tb in zip(cols_a, cols_b):
-                stumpy.aamp(ta, m, tb, ignore_trivial=False)
-            relations[name] += time.perf_counter() - t
+            best = float("inf")
+            for _ in range(max(1, repeat)):
+                t = time.perf_counter()
+                for ta, tb in zip(cols_a, cols_b):
+                    stumpy.aamp(ta, m, tb, ignore_trivial=False)
+                best = min(best, time.perf_counter() - t)
+            relations[name] += best
     dim_scale = width / chosen.size
     sample_area = sum(subs[a] * subs[b] for a, b in sample)
     total_area = sum(subs.values()) ** 2
     measured = sum(relations.values())
     scaled = measured * dim_scale * total_area / sample_area
-    return {"pairs": len(sample), "sample": sample, "dims_timed": int(chosen.size), "dims": width,
-            "m": m, "numba_threads": numba.get_num_threads(), "seconds_sample": measured,
+    return {"pairs": len(sample), "sample": sample, "repeat": max(1, repeat),
+            "dims_timed": int(chosen.size), "dims": width, "m": m,
+            "numba_threads": numba.get_num_threads(), "seconds_sample": measured,
             "seconds_by_relation": relations, "sample_area": sample_area, "total_area": total_area,
             "scaled_seconds": scaled, "per_subsequence_pair_ns": 1e9 * scaled / (4 * total_area),
             "per_dimension": "aamp once per embedding dimension, cost summed (maamp has no T_B)"}
@@ -303,11 +335,12 @@ def run_section(name: str, states: dict, info: dict, args, prepare_s: float) -> 
     runs = {}
     with tempfile.TemporaryDirectory(prefix="bmsdb-discover-", dir=os.environ.get("TMPDIR")) as tmp:
         for w in args.workers:
-            runs[w] = measure(states, w, Path(tmp))
+            runs[w] = measure(states, w, Path(tmp), args.no_malloc_trim)
     rp = DiscoveryParams().recurrence()
     out = {"section": name, "info": info, "rows": rows, "prepare_s": prepare_s,
            "load_average_start": load, "runs": {str(w): r for w, r in runs.items()}}
-    out["anchor"] = a = (anchor(states, rp.window, args.anchor_pairs, args.anchor_dims, args.seed)
+    out["anchor"] = a = (anchor(states, rp.window, args.anchor_pairs, args.anchor_dims, args.seed,
+                                args.anchor_repeat)
                          if args.anchor_pairs > 0 else None)
     out["load_average_end"] = os.getloadavg()[0]
     _print_runs(runs)
@@ -332,13 +365,13 @@ def run_section(name: str, states: dict, info: dict, args, prepare_s: float) -> 
                   f"{_duration(e['seconds'])}")
     if a is not None:
         out["anchor_ratio"] = ratios = {w: a["scaled_seconds"] / r["seconds"] for w, r in runs.items()}
-        dims = ("all 130 dims" if a["dims_timed"] == a["dims"]
-                else f"{a['dims_timed']} of {a['dims']} dims timed, scaled x{a['dims'] / a['dims_timed']:.1f}")
+        dims = (f"all {a['dims']} dims" if a["dims_timed"] == a["dims"] else
+                f"{a['dims_timed']} of {a['dims']} dims timed, scaled x{a['dims'] / a['dims_timed']:.1f}")
         print(f"  anchor stumpy.aamp AB-join, m={a['m']}, {dims} ({a['per_dimension']}), "
               f"{a['numba_threads']} numba threads, 4 relations, no tempo search:")
-        print(f"    {a['pairs']} sampled ordered pairs in {a['seconds_sample']:.1f} s -> scaled to all "
-              f"{len(states) ** 2:,} ordered pairs: {_duration(a['scaled_seconds'])} "
-              f"({a['per_subsequence_pair_ns']:.1f} ns per subsequence pair per relation)")
+        print(f"    {a['pairs']} sampled ordered pairs, {a['seconds_sample']:.1f} s (best of {a['repeat']}) "
+              f"-> scaled to all {len(states) ** 2:,} ordered pairs: {_duration(a['scaled_seconds'])} "
+              f"({a['per_subsequence_pair_ns']:.0f} ns per subsequence pair per relation, all dims)")
         for w, ratio in ratios.items():
             print(f"    anchor scaled / ours ({w} worker{'s' if w > 1 else ''}): {ratio:.1f}x "
                   f"(goal >= {GOAL_ANCHOR_RATIO:g}x: {_met(ratio >= GOAL_ANCHOR_RATIO)})")
@@ -365,6 +398,9 @@ def _print_runs(runs: dict) -> None:
         ("  of which families (s)", lambda r: f"{r['families_s']:.1f}"),
         ("  cluster start+stop (s)", lambda r: "-" if r["cluster_overhead_s"] is None
          else f"{r['cluster_overhead_s']:.1f}"),
+        ("CPU time (s)", lambda r: f"{r['cpu_s']:.1f}"),
+        ("cores busy (CPU / wall)", lambda r: f"{r['cores_used']:.2f}"),
+        ("load average before", lambda r: f"{r['load_average'][0]:.1f}"),
         ("window pairs", lambda r: f"{r['window_pairs']:.4g}"),
         ("pruned fraction", lambda r: f"{r['pruned']:.4f}"),
         ("us per window pair", lambda r: f"{1e6 * r['matches_s'] / max(r['window_pairs'], 1):.3f}"),
@@ -432,14 +468,18 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", default="1,2")
     parser.add_argument("--anchor-pairs", type=int, default=6, help="0: no anchor")
     parser.add_argument("--anchor-dims", type=int, default=130)
+    parser.add_argument("--anchor-repeat", type=int, default=2, help="best of this many runs")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--no-malloc-trim", action="store_true",
+                        help="diagnosis: take MALLOC_TRIM_THRESHOLD_ out of the environment Dask gives "
+                             "its workers (set, it turns off glibc's dynamic mmap threshold)")
     parser.add_argument("--json", help="write the figures here")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     parser.add_argument("--child-workers", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--child-out", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
-        return child(Path(args.child), args.child_workers, Path(args.child_out))
+        return child(Path(args.child), args.child_workers, Path(args.child_out), args.no_malloc_trim)
     args.workers = [int(w) for w in args.workers.split(",")]
     wanted = [s.strip() for s in args.sections.split(",") if s.strip()]
     cmu = Path(args.cmu)
@@ -449,6 +489,11 @@ def main(argv=None) -> int:
           f"{len(rp.relations)} relations, {rp.max_deg:g} deg; {os.cpu_count()} CPUs; "
           f"1 worker = this process with BLAS at 1 thread, N workers = a Dask LocalCluster of N "
           f"single-threaded processes", flush=True)
+    environ = dask_worker_environ()
+    if args.no_malloc_trim:
+        environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    print(f"Dask workers' environment (distributed.nanny.pre-spawn-environ): {environ}"
+          + (" (--no-malloc-trim)" if args.no_malloc_trim else ""))
     sections = []
     cmu_rows = cmu_frames = None
     if "shared" in wanted:
@@ -476,7 +521,8 @@ def main(argv=None) -> int:
             f"{info['clips']} of its {info['archive_clips']} clips)", states, info, args,
             time.perf_counter() - t))
         sections[-1]["section"] = "variants"
-    figures = {"sections": sections, "goals": goals(sections), "cpus": os.cpu_count()}
+    figures = {"sections": sections, "goals": goals(sections), "cpus": os.cpu_count(),
+               "dask_worker_environ": environ}
     if args.json:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
