@@ -132,11 +132,18 @@ def _on_dask(states, twins, params, pairs, needed, sizes, workers, scheduler, pr
     import logging
 
     from dask.distributed import Client, LocalCluster, as_completed
+    import dask
     cluster = None
     try:
         if scheduler is None:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
+            # Dask starts workers with MALLOC_TRIM_THRESHOLD_ low, which returns every
+            # freed block to the system: the scan's per-pair buffers then cost page
+            # faults (measured: 13 s of system time in a 34 s run); glibc's default here
+            environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+            environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=logging.ERROR)
             client = Client(cluster)
         else:
             client = Client(scheduler, timeout=30)

@@ -226,40 +226,46 @@ def _tile_bound(window: int, limit: float) -> float:
 _FILTER_ROWS = 2048
 
 
+@njit(cache=True, nogil=True)
+def _mark(gram, qn, cn, reach, moving, lo, bit, flags):  # pragma: no cover - compiled
+    """flags[lo + r, c] |= bit where ‖q_r − c_c‖² = qn + cn − 2·gram ≤ reach[c]."""
+    for r in range(gram.shape[0]):
+        if not moving[lo + r]:
+            continue
+        q = qn[lo + r]
+        for c in range(gram.shape[1]):
+            if q + cn[c] - 2.0 * gram[r, c] <= reach[c]:
+                flags[lo + r, c] |= bit
+
+
 def candidate_flags(qa: ClipSummary, tb: ClipSummary, params: RecurrenceParams) -> np.ndarray:
     """For every (window of A, start in B): bit r set when relation code r may
     match there (the PAA bound, module docstring). -> (windows, rows) uint8."""
     bound = _tile_bound(params.window, params.limit)
     flags = np.zeros((qa.windows.shape[0], tb.rows), np.uint8)
-    norms = {False: (qa.windows ** 2).sum(1), True: (qa.mirrored ** 2).sum(1)}
-    moving = qa.moving[:, None]
+    if flags.size == 0:
+        return flags
+    qn = {False: np.einsum("ij,ij->i", qa.windows, qa.windows),
+          True: np.einsum("ij,ij->i", qa.mirrored, qa.mirrored)}
+    gram = np.empty((min(_FILTER_ROWS, flags.shape[0]), tb.rows), np.float32)
     for code in params.codes:
         rel = RELATION_TABLE[code]
         vectors = qa.mirrored if rel.mirrored else qa.windows
         direction = int(rel.reversed)
         centres, radii = tb.starts[direction], tb.radii[direction]
-        cn = (centres ** 2).sum(1)
-        reach = np.where(radii >= 0, (bound + radii) ** 2, -1.0)[None, :]
+        cn = np.einsum("ij,ij->i", centres, centres)
+        reach = np.where(radii >= 0, (bound + radii) ** 2, -1.0).astype(np.float32)
         for lo in range(0, vectors.shape[0], _FILTER_ROWS):
             hi = min(lo + _FILTER_ROWS, vectors.shape[0])
-            sq = norms[rel.mirrored][lo:hi, None] + cn[None, :] - 2.0 * (vectors[lo:hi] @ centres.T)
-            ok = (sq <= reach) & moving[lo:hi]
-            flags[lo:hi][ok] |= np.uint8(1 << int(code))
+            block = gram[:hi - lo]
+            np.matmul(vectors[lo:hi], centres.T, out=block)
+            _mark(block, qn[rel.mirrored], cn, reach, qa.moving, lo, np.uint8(1 << int(code)), flags)
     return flags
-
-
-def surviving_tiles(flags: np.ndarray, tile: int):
-    """Tiles of (windows, starts) holding a candidate: (query tile, target tile) arrays."""
-    nq, nt = -(-flags.shape[0] // tile), -(-flags.shape[1] // tile)
-    padded = np.zeros((nq * tile, nt * tile), bool)
-    padded[:flags.shape[0], :flags.shape[1]] = flags != 0
-    any_ = padded.reshape(nq, tile, nt, tile).any(axis=(1, 3))
-    return np.nonzero(any_)
 
 
 # ---- the exact scan of surviving tiles -----------------------------------------------
 @njit(cache=True, nogil=True)
-def _scan_tiles(a, am, b, qtiles, ttiles, flags, tile, window, pos, spans, moving, same,
+def _scan_tiles(a, am, b, flags, tile, window, pos, spans, moving, same,
                 limit, out_i, out_j, out_code, out_tempo, out_d):  # pragma: no cover - compiled
     # flags (windows, rows) uint8: the relations the pruning left at each pair
     na, nj_, _ = a.shape
@@ -274,13 +280,17 @@ def _scan_tiles(a, am, b, qtiles, ttiles, flags, tile, window, pos, spans, movin
     rows_t = tile + max_span
     sim = np.zeros((2, rows_q, rows_t))
     count = 0
-    for p in range(qtiles.shape[0]):
-        i0 = qtiles[p] * tile
-        j0 = ttiles[p] * tile
+    n_qt = (n_windows + tile - 1) // tile
+    n_tt = (nb + tile - 1) // tile
+    for p in range(n_qt * n_tt):
+        i0 = (p // n_tt) * tile
+        j0 = (p % n_tt) * tile
         f = 0
         for ii in range(min(tile, n_windows - i0)):
             for jj in range(min(tile, nb - j0)):
                 f |= flags[i0 + ii, j0 + jj]
+        if f == 0:
+            continue
         ri = min(rows_q, na - i0)
         rj = min(rows_t, nb - j0)
         for side in range(2):
@@ -402,17 +412,16 @@ def pair_matches(a: np.ndarray, summary_a: ClipSummary, b: np.ndarray, summary_b
     flags = candidate_flags(summary_a, summary_b, params)
     scanned = int(np.count_nonzero(flags))
     h = params.tile
-    qt, tt = surviving_tiles(flags, h)
-    if qt.size == 0:
+    if scanned == 0:
         return PairMatches.empty(pairs)
     a64 = np.ascontiguousarray(a, dtype=np.float64)
     am = np.ascontiguousarray(mirror_states(a64, twins))
     b64 = np.ascontiguousarray(b, dtype=np.float64)
-    capacity = max(1024, 4 * qt.size * h)
+    capacity = max(1024, scanned)     # at most one match per (window, start)
     while True:
         buffers = (np.empty(capacity, np.int64), np.empty(capacity, np.int64),
                    np.empty(capacity, np.int64), np.empty(capacity, np.int64), np.empty(capacity))
-        count = _scan_tiles(a64, am, b64, qt.astype(np.int64), tt.astype(np.int64), flags, h,
+        count = _scan_tiles(a64, am, b64, flags, h,
                             params.window, pos, spans, summary_a.moving, same, params.limit,
                             *buffers)
         if count <= capacity:
