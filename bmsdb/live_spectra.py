@@ -35,9 +35,16 @@ seen so far, with the same thresholds (:class:`~bmsdb.motifs.MotifParams`):
     the smoothed diagonal of Z* under ``symmetric_deg`` for
     ``min_symmetric_s`` while the body moves.
 
+``palindromic_repetition`` / ``palindromic_anti_phase``
+    per anti-diagonal of Z / Z*, the running stretch from the identity axis
+    outwards (each anti-diagonal gains one element a frame); a palindrome begins
+    when the reversed half has lasted ``min_path_s``; neighbouring anti-diagonals
+    of one stripe are one event; those offline explains away (stillness,
+    periodic motion, a plain palindrome, symmetric motion) are not reported.
+
 Events are :class:`LiveEvent` in analysis frames of the take (0-based, end
 exclusive); the session turns them into seconds. State repetitions (isolated
-spots) and palindromes are not detected live.
+spots) are not detected live.
 """
 from __future__ import annotations
 
@@ -223,6 +230,86 @@ class _DiagonalRuns:
         return a, b, float(self.total[lag] / max(1, b - a))
 
 
+class _AntiDiagonalRuns:
+    """Per anti-diagonal k = i + j, the running stretch of one spectrum under a
+    limit from its centre outwards, smoothed as :func:`bmsdb.motifs.anti_diagonal_runs`
+    smooths (centred, width 3). Frame g's row puts the next element, (g − gap, g),
+    on anti-diagonal 2g − gap for every gap ≥ 1: each anti-diagonal grows away
+    from the identity axis by one element a frame. A run counts only when it
+    starts within ``2·reach`` frames of the axis (as offline)."""
+
+    def __init__(self, window: int, limit: float, reach: int, smooth: int):
+        if smooth != 3:
+            raise ParameterError("the live detector smooths anti-diagonals over 3 frames "
+                                 f"(smooth_s·analysis_fps = 3), got {smooth}")
+        self.limit, self.reach, self.window = limit, reach, window
+        size = self.size = 2 * window + 8          # slots, by k modulo size
+        self.prev1 = np.zeros(size)
+        self.prev2 = np.zeros(size)
+        self.count = np.zeros(size, np.int64)
+        self.start_gap = np.full(size, -1, np.int64)   # gap of the run's innermost element
+        self.last_gap = np.full(size, -1, np.int64)    # gap of its outermost judged element
+        self.total = np.zeros(size)
+        self.length = np.zeros(size, np.int64)
+
+    def step(self, g: int, diag_new: np.ndarray):
+        """Frame g's row as diagonal values, diag_new[gap] = angle[g − gap, g].
+        Returns (anti-diagonals whose run just grew, anti-diagonals whose run
+        just ended), as k arrays."""
+        m = min(diag_new.size, self.window)
+        gaps = np.arange(1, m)
+        ks = 2 * g - gaps
+        slot = ks % self.size
+        fresh = gaps <= 2                              # first element of anti-diagonal k
+        for arr, value in ((self.prev1, 0.0), (self.prev2, 0.0), (self.count, 0),
+                           (self.start_gap, -1), (self.last_gap, -1), (self.total, 0.0),
+                           (self.length, 0)):
+            arr[slot[fresh]] = value
+        new = diag_new[gaps]
+        count = self.count[slot] + 1
+        judged = count >= 2                            # the element before the new one
+        three = count >= 3
+        smooth = (self.prev1[slot] + new + np.where(three, self.prev2[slot], 0.0)) \
+            / np.where(three, 3.0, 2.0)
+        low = judged & (smooth < self.limit)
+        judged_gap = gaps - 2
+        in_run = self.start_gap[slot] >= 0
+        closing = in_run & judged & ~low
+        opening = low & ~in_run & (judged_gap <= 2 * self.reach)
+        growing = low & (in_run | opening)
+        s_open, s_grow = slot[opening], slot[growing]
+        self.start_gap[s_open] = judged_gap[opening]
+        self.total[s_open] = 0.0
+        self.length[s_open] = 0
+        self.total[s_grow] += self.prev1[s_grow]
+        self.length[s_grow] += 1
+        self.last_gap[s_grow] = judged_gap[growing]
+        ended = list(ks[closing])
+        # an anti-diagonal whose next element would fall out of the window ends here
+        leaving = in_run & ~closing & (gaps + 2 >= self.window)
+        ended += list(ks[leaving])
+        self.prev2[slot] = self.prev1[slot]
+        self.prev1[slot] = new
+        self.count[slot] = count
+        done = np.array(ended, dtype=np.int64)
+        grown = ks[growing]
+        return grown, done
+
+    def run_of(self, k: int) -> tuple[int, int, float, int]:
+        """(lo, hi, mean, length) of anti-diagonal k's run: pairs (i, k − i) for
+        i in [lo, hi), as :func:`bmsdb.motifs.palindrome_findings` reads them."""
+        slot = k % self.size
+        inner = (k - int(self.start_gap[slot])) // 2
+        outer = (k - int(self.last_gap[slot])) // 2
+        n = int(self.length[slot])
+        return outer, inner + 1, float(self.total[slot] / max(1, n)), n
+
+    def close(self, k: int) -> None:
+        slot = k % self.size
+        self.start_gap[slot] = -1
+        self.length[slot] = 0
+
+
 class LiveMotifs:
     """Incremental motif detection over the rows of a rolling spectrum.
 
@@ -248,6 +335,9 @@ class LiveMotifs:
         smooth = _frames(p.smooth_s, fps)
         self.z_runs = _DiagonalRuns(self.window, p.path_deg, smooth)
         self.zs_runs = _DiagonalRuns(self.window, p.reflected_path_deg, smooth)
+        reach = _frames(p.palindrome_reach_s, fps)
+        self.z_anti = _AntiDiagonalRuns(self.window, p.path_deg, reach, smooth)
+        self.zs_anti = _AntiDiagonalRuns(self.window, p.reflected_path_deg, reach, smooth)
         # per-frame history, by frame index modulo the ring
         self.ring = self.window + 4 * self.ap_window
         self.radius = np.full(self.ring, np.inf)
@@ -262,7 +352,7 @@ class LiveMotifs:
         self.g = -1
         self.open: dict[str, list[_Open]] = {m: [] for m in (
             "stillness", "anti_phase", "path_repetition", "reflected_path_repetition",
-            "symmetric")}
+            "symmetric", "palindromic_repetition", "palindromic_anti_phase")}
         self.ended: list[_Open] = []             # recent, for explanations
         self._still_run: list[int] | None = None  # [first still radius frame, last]
         self._sym_run: int | None = None
@@ -296,6 +386,7 @@ class LiveMotifs:
         events += self._symmetric(g)
         events += self._anti_phase(g)
         events += self._paths(g, diag_z, diag_zs)
+        events += self._palindromes(g, diag_z, diag_zs)
         return events
 
     def finish(self) -> list[LiveEvent]:
@@ -310,6 +401,13 @@ class LiveMotifs:
 
     def _event(self, kind: str, f: _Open, **extra) -> LiveEvent:
         f.reported = f.end
+        if f.motif.startswith("palindromic"):
+            # lag is the anti-diagonal k: the phrase [start, end), backwards at [k − end + 1, k − start + 1)
+            f.reported = f.end - f.start
+            extra.setdefault("centre", f.lag / 2.0)
+            return LiveEvent(kind, self.g, Finding(f.motif, f.start, f.end, round(float(f.score), 4),
+                                                   f.lag - f.end + 1, f.lag - f.start + 1, None,
+                                                   extra))
         partner = (None, None) if f.lag is None else (f.start + f.lag,
                                                       min(self.g + 1, f.end + f.lag))
         period = f.period if f.period is not None else (None if f.lag is None else float(f.lag))
@@ -529,8 +627,83 @@ class LiveMotifs:
         self.ended = [f for f in self.ended if f.end > g - self.ring // 2]
         return out
 
+    # ---- palindromes ----------------------------------------------------------------
+    def _palindromes(self, g: int, diag_z: np.ndarray, diag_zs: np.ndarray) -> list[LiveEvent]:
+        """A phrase danced backwards (on the other side: anti-phase) right after
+        itself: a run along an anti-diagonal from the identity axis outwards,
+        reported once the reversed half has lasted the minimum phrase length."""
+        out = []
+        for motif, runs, diag in (("palindromic_repetition", self.z_anti, diag_z),
+                                  ("palindromic_anti_phase", self.zs_anti, diag_zs)):
+            grown, done = runs.step(g, diag)
+            items = self.open[motif]
+            new = []
+            for k in grown:
+                lo, hi, mean, n = runs.run_of(int(k))
+                f = next((f for f in items if int(k) in f.lags), None)
+                if f is None and n == self.min_len:
+                    new.append((mean / max(1, hi - lo) ** 0.5, int(k), lo, hi, mean))
+                elif f is not None and f.lag == int(k):
+                    f.start, f.mean = lo, mean
+                    f.score = _score(mean, self._limit(motif))
+                    if f.live and (f.end - f.start) - f.reported >= self.update_every:
+                        out.append(self._event("update", f))
+            # of the anti-diagonals long enough this frame, the best first (offline
+            # keeps the best of one stripe's neighbours)
+            for _, k, lo, hi, mean in sorted(new):
+                out += self._follow_palindrome(motif, k, lo, hi, mean, items)
+            for k in done:
+                runs.close(int(k))
+                for f in list(items):
+                    f.lags.discard(int(k))
+                    if not f.lags:
+                        items.remove(f)
+                        self.ended.append(f)
+                        if f.live:
+                            out.append(self._event("end", f))
+        return out
+
+    def _follow_palindrome(self, motif, k, lo, hi, mean, items) -> list[LiveEvent]:
+        """A run just long enough: a neighbouring anti-diagonal of a stripe followed
+        already (offline keeps the best of those), or a new palindrome."""
+        for f in items:
+            if abs(k - f.lag) <= max(3, 0.15 * f.lag) and _iou((lo, hi), (f.start, f.end)) > 0.3:
+                f.lags.add(k)
+                if mean / (hi - lo) ** 0.5 < f.mean / max(1, f.end - f.start) ** 0.5:
+                    f.start, f.end, f.lag, f.mean = lo, hi, k, mean
+                return []
+        f = _Open(motif, lo, hi, _score(mean, self._limit(motif)), lag=k, mean=mean, lags={k})
+        items.append(f)
+        if self._palindrome_explained(f):
+            f.live = False                  # offline drops it too: follow it silently
+            return []
+        return [self._event("begin", f, centre=k / 2.0)]
+
+    def _palindrome_explained(self, f: _Open) -> bool:
+        """As offline: a palindrome centred in stillness or inside periodic motion
+        it is no longer than 2.5 cycles of, and an anti-phase palindrome where a
+        plain one is, or in symmetric motion, is not one of its own."""
+        centre = f.lag // 2
+        if self._mask(self.still, centre, centre + 1).any():
+            return True
+        extent = (f.start, f.lag - f.start + 1)
+        for q in (self.open["anti_phase"] + self.open["path_repetition"]
+                  + [e for e in self.ended if e.motif in ("anti_phase", "path_repetition")]):
+            period = q.period or q.lag or 0
+            q_end = q.end + (q.lag or 0) if q.motif == "path_repetition" else q.end
+            if q.start <= centre < q_end and period and extent[1] - extent[0] <= 2.5 * period:
+                return True
+        if f.motif == "palindromic_anti_phase":
+            if any(_iou(extent, (p.start, p.lag - p.start + 1)) > 0.5
+                   for p in self.open["palindromic_repetition"]):
+                return True
+            if self._mostly(self.symmetric_mask, _Open(f.motif, *extent, 0.0)):
+                return True
+        return False
+
     def _limit(self, motif: str) -> float:
-        return self.p.path_deg if motif == "path_repetition" else self.p.reflected_path_deg
+        return self.p.path_deg if motif in ("path_repetition", "palindromic_repetition") \
+            else self.p.reflected_path_deg
 
     def _follow(self, motif, lag, a, b, mean, items) -> list[LiveEvent]:
         """A run of one lag just long enough: a neighbouring lag of a stripe followed

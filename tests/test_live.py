@@ -109,7 +109,7 @@ def check_begin(clip, events, motif):
     one step late: the live detector judges a diagonal value once the next one is in,
     the offline one judges the last value of a prefix on its own)."""
     begin = next(e for e in events if e["event"] == "begin" and e["motif"] == motif)
-    tolerance = step_of(clip) / clip.fps + 1e-6
+    tolerance = step_of(clip) / clip.fps + 1e-4   # events give seconds to 4 decimals
     found = [f for f in offline_at(clip, begin) if f[0] == motif]
     assert found, (begin, offline_at(clip, begin))
     best = min(found, key=lambda f: abs(f[1] - begin["interval"][0]))
@@ -160,6 +160,27 @@ def test_a_held_pose_is_stillness(planted):
     assert len(offline) == 1
     assert abs(end["interval"][0] - offline[0].start / clip.fps) <= 2 / clip.fps
     assert abs(end["interval"][1] - offline[0].end / clip.fps) <= 2 / clip.fps + 1 / 30
+
+
+@pytest.mark.parametrize("item, motif, other", [
+    ("reverse", "palindromic_repetition", "palindromic_anti_phase"),
+    ("mirrev", "palindromic_anti_phase", "palindromic_repetition")])
+def test_a_phrase_danced_backwards_is_a_palindrome(planted, item, motif, other):
+    """P + reverse(P) (on the other side: P + mirror(reverse(P))): a palindrome once
+    the reversed half has lasted the minimum phrase length, its interval as
+    offline's of that prefix, and at the end as offline's of the whole clip."""
+    clip = planted[item]
+    events = replayed(clip)
+    begin = check_begin(clip, events, motif)
+    n = clip.frames // 2
+    assert 0.75 - 3 / 30 <= begin["t"] - n / clip.fps <= 0.75 + 2 / 30
+    assert abs(begin["centre"] - (n - 0.5) / clip.fps * 30) <= 2          # analysis frames
+    end = next(e for e in events if e["event"] == "end" and e["motif"] == motif)
+    whole = [f for f in analyse_clip(clip).findings if f.motif == motif]
+    assert len(whole) == 1
+    assert abs(end["interval"][0] - whole[0].start / clip.fps) <= 2 / 30
+    assert abs(end["interval"][1] - whole[0].end / clip.fps) <= 2 / 30
+    assert not [e for e in events if e.get("motif") in (other, "path_repetition")]
 
 
 def test_a_single_phrase_gives_no_motif(planted):
