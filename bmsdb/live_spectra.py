@@ -54,8 +54,8 @@ import numpy as np
 from numba import njit
 
 from .errors import ParameterError
-from .motifs import Finding, MotifParams, _first_cycle, _frames, _iou, _overlap, _score
-from .spectra import _kernels
+from .motifs import Finding, MotifParams, first_cycle, frames_in, iou, overlap_fraction, limit_score
+from .spectra.kernels import add_abs_dots_two_rows
 from .spectra.metrics import check_twins, equivalent_angle, normalized_weights
 
 #: (w, x, y, z) -> (w, x, −y, −z): the mirror of one rotation
@@ -71,7 +71,7 @@ def _two_rows(b, probe, w, n, row0, row1):  # pragma: no cover - compiled
         row0[j] = 0.0
         row1[j] = 0.0
     for k in range(b.shape[0]):
-        _kernels._add_abs_dots_two_rows(
+        add_abs_dots_two_rows(
             row0, row1, b, k, 0, n, probe[0, k, 0], probe[0, k, 1], probe[0, k, 2],
             probe[0, k, 3], probe[1, k, 0], probe[1, k, 1], probe[1, k, 2], probe[1, k, 3], w[k])
 
@@ -322,20 +322,20 @@ class LiveMotifs:
         p = self.p = params or MotifParams()
         self.fps = float(fps)
         self.window = int(window)
-        self.half = max(1, _frames(p.min_still_s, fps) // 2)
-        self.min_still = _frames(p.min_still_s, fps)
-        self.min_len = _frames(p.min_path_s, fps)
-        self.min_lag = _frames(p.min_lag_s, fps)
-        self.sym_smooth = _frames(p.smooth_s * 2, fps)
-        self.min_sym = _frames(p.min_symmetric_s, fps)
-        self.ap_window = _frames(p.anti_phase_window_s, fps)
-        self.ap_hop = max(1, _frames(0.5, fps))
+        self.half = max(1, frames_in(p.min_still_s, fps) // 2)
+        self.min_still = frames_in(p.min_still_s, fps)
+        self.min_len = frames_in(p.min_path_s, fps)
+        self.min_lag = frames_in(p.min_lag_s, fps)
+        self.sym_smooth = frames_in(p.smooth_s * 2, fps)
+        self.min_sym = frames_in(p.min_symmetric_s, fps)
+        self.ap_window = frames_in(p.anti_phase_window_s, fps)
+        self.ap_hop = max(1, frames_in(0.5, fps))
         self.ap_lags = int(self.ap_window / 1.5)
-        self.update_every = max(1, _frames(update_s, fps))
-        smooth = _frames(p.smooth_s, fps)
+        self.update_every = max(1, frames_in(update_s, fps))
+        smooth = frames_in(p.smooth_s, fps)
         self.z_runs = _DiagonalRuns(self.window, p.path_deg, smooth)
         self.zs_runs = _DiagonalRuns(self.window, p.reflected_path_deg, smooth)
-        reach = _frames(p.palindrome_reach_s, fps)
+        reach = frames_in(p.palindrome_reach_s, fps)
         self.z_anti = _AntiDiagonalRuns(self.window, p.path_deg, reach, smooth)
         self.zs_anti = _AntiDiagonalRuns(self.window, p.reflected_path_deg, reach, smooth)
         # per-frame history, by frame index modulo the ring
@@ -471,7 +471,7 @@ class LiveMotifs:
     def _still_score(self, a: int, b: int) -> float:
         r = self._mask(self.radius, a, b)
         r = r[np.isfinite(r)]
-        return _score(float(r.mean()), self.p.still_deg) if r.size else 0.0
+        return limit_score(float(r.mean()), self.p.still_deg) if r.size else 0.0
 
     def _mark(self, mask: np.ndarray, a: int, b: int) -> None:
         lo = max(a, self.g - self.ring + 1, 0)
@@ -495,7 +495,7 @@ class LiveMotifs:
             if self._sym_run is None:
                 self._sym_run = t
             a, b = self._sym_run, t + 1
-            score = _score(float(self._mask(self.zs_diag, a, b).mean()), self.p.symmetric_deg)
+            score = limit_score(float(self._mask(self.zs_diag, a, b).mean()), self.p.symmetric_deg)
             if items:
                 items[0].end, items[0].score = b, score
                 out += self._growth(items[0])
@@ -542,7 +542,7 @@ class LiveMotifs:
         p = self.p
         lags = int((n - s) / 1.5)
         pa, pb = self._profiles(s, n, lags)
-        cycle = _first_cycle(pa, self.min_lag, p.path_deg, rise=p.path_deg / 2)
+        cycle = first_cycle(pa, self.min_lag, p.path_deg, rise=p.path_deg / 2)
         if cycle is None:
             return None
         lo, hi = int(np.floor(0.4 * cycle)), int(np.ceil(0.6 * cycle))
@@ -585,7 +585,7 @@ class LiveMotifs:
         f.period = float(np.median([m[2] for m in marks]))
         band = float(np.mean([m[3] for m in marks]))
         diag = float(np.mean([m[4] for m in marks]))
-        f.score = 0.5 * _score(band, self.p.anti_phase_band_deg) + 0.5 * _score(band, diag)
+        f.score = 0.5 * limit_score(band, self.p.anti_phase_band_deg) + 0.5 * limit_score(band, diag)
 
     def _end_anti_phase(self, f: _Open) -> list[LiveEvent]:
         self.open["anti_phase"].remove(f)
@@ -618,7 +618,7 @@ class LiveMotifs:
                 f.end = max(f.end, g - min(f.lags))
                 if f.lag in f.lags:
                     _, _, f.mean = runs.run_of(f.lag, g)
-                    f.score = _score(f.mean, self._limit(motif))
+                    f.score = limit_score(f.mean, self._limit(motif))
                 if motif == "reflected_path_repetition" and f.live and (why := self._explained(f)):
                     f.live = False
                     out.append(self._event("end", f, explained_by=why))
@@ -645,7 +645,7 @@ class LiveMotifs:
                     new.append((mean / max(1, hi - lo) ** 0.5, int(k), lo, hi, mean))
                 elif f is not None and f.lag == int(k):
                     f.start, f.mean = lo, mean
-                    f.score = _score(mean, self._limit(motif))
+                    f.score = limit_score(mean, self._limit(motif))
                     if f.live and (f.end - f.start) - f.reported >= self.update_every:
                         out.append(self._event("update", f))
             # of the anti-diagonals long enough this frame, the best first (offline
@@ -667,12 +667,12 @@ class LiveMotifs:
         """A run just long enough: a neighbouring anti-diagonal of a stripe followed
         already (offline keeps the best of those), or a new palindrome."""
         for f in items:
-            if abs(k - f.lag) <= max(3, 0.15 * f.lag) and _iou((lo, hi), (f.start, f.end)) > 0.3:
+            if abs(k - f.lag) <= max(3, 0.15 * f.lag) and iou((lo, hi), (f.start, f.end)) > 0.3:
                 f.lags.add(k)
                 if mean / (hi - lo) ** 0.5 < f.mean / max(1, f.end - f.start) ** 0.5:
                     f.start, f.end, f.lag, f.mean = lo, hi, k, mean
                 return []
-        f = _Open(motif, lo, hi, _score(mean, self._limit(motif)), lag=k, mean=mean, lags={k})
+        f = _Open(motif, lo, hi, limit_score(mean, self._limit(motif)), lag=k, mean=mean, lags={k})
         items.append(f)
         if self._palindrome_explained(f):
             f.live = False                  # offline drops it too: follow it silently
@@ -694,7 +694,7 @@ class LiveMotifs:
             if q.start <= centre < q_end and period and extent[1] - extent[0] <= 2.5 * period:
                 return True
         if f.motif == "palindromic_anti_phase":
-            if any(_iou(extent, (p.start, p.lag - p.start + 1)) > 0.5
+            if any(iou(extent, (p.start, p.lag - p.start + 1)) > 0.5
                    for p in self.open["palindromic_repetition"]):
                 return True
             if self._mostly(self.symmetric_mask, _Open(f.motif, *extent, 0.0)):
@@ -710,7 +710,7 @@ class LiveMotifs:
         already (offline keeps the best of those), the next stretch of the same
         cycle (offline chains them), or a new stripe."""
         for f in items:
-            near = abs(lag - f.lag) <= max(3, 0.15 * f.lag) and _iou((a, b), (f.start, f.end)) > 0.3
+            near = abs(lag - f.lag) <= max(3, 0.15 * f.lag) and iou((a, b), (f.start, f.end)) > 0.3
             chained = abs(lag - f.lag) <= 0.2 * max(lag, f.lag) and a <= f.end + 0.5 * f.lag
             if not (near or chained):
                 continue
@@ -720,7 +720,7 @@ class LiveMotifs:
             f.start = min(f.start, a)
             f.end = max(f.end, b)
             return []
-        f = _Open(motif, a, b, _score(mean, self._limit(motif)), lag=lag, mean=mean, lags={lag})
+        f = _Open(motif, a, b, limit_score(mean, self._limit(motif)), lag=lag, mean=mean, lags={lag})
         items.append(f)
         if self._mostly(self.still, f) or (motif == "reflected_path_repetition"
                                            and self._explained(f)):
@@ -733,11 +733,11 @@ class LiveMotifs:
         sits at half of, or a Z path at its lag (symmetric motion), as offline."""
         extent = (f.start, f.end + f.lag)
         for a in self.open["anti_phase"] + [e for e in self.ended if e.motif == "anti_phase"]:
-            if a.period and _overlap(extent, (a.start, a.end)) > 0.5:
+            if a.period and overlap_fraction(extent, (a.start, a.end)) > 0.5:
                 if abs((f.lag / a.period) % 1.0 - 0.5) < 0.2:
                     return "anti_phase"
         for q in self.open["path_repetition"]:
-            if abs(q.lag - f.lag) <= max(3, 0.15 * f.lag) and _iou((f.start, f.end), (q.start, q.end)) > 0.3:
+            if abs(q.lag - f.lag) <= max(3, 0.15 * f.lag) and iou((f.start, f.end), (q.start, q.end)) > 0.3:
                 return "path_repetition"
         if self._mostly(self.symmetric_mask, f):
             return "symmetric"

@@ -180,15 +180,15 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
 
 
-def _frames(seconds: float, fps: float) -> int:
+def frames_in(seconds: float, fps: float) -> int:
     return max(1, int(round(seconds * fps)))
 
 
-def _score(mean_deg: float, limit_deg: float) -> float:
+def limit_score(mean_deg: float, limit_deg: float) -> float:
     return float(np.clip(1.0 - mean_deg / limit_deg, 0.0, 1.0))
 
 
-def _iou(a: tuple[int, int], b: tuple[int, int]) -> float:
+def iou(a: tuple[int, int], b: tuple[int, int]) -> float:
     inter = max(0, min(a[1], b[1]) - max(a[0], b[0]))
     union = max(a[1], b[1]) - min(a[0], b[0])
     return inter / union if union > 0 else 0.0
@@ -205,7 +205,7 @@ def stillness(z_deg: np.ndarray, fps: float, p: MotifParams) -> list[Finding]:
     other over ``min_still_s`` (a wide bright band along the identity axis of Z;
     mocap jitter makes raw rapidity a poor judge of this). (N, N) -> findings."""
     n = z_deg.shape[0]
-    half = max(1, _frames(p.min_still_s, fps) // 2)
+    half = max(1, frames_in(p.min_still_s, fps) // 2)
     radius = np.full(n, np.inf)
     for t in range(half, n - half):
         radius[t] = z_deg[t, t - half:t + half + 1].max()
@@ -218,9 +218,9 @@ def stillness(z_deg: np.ndarray, fps: float, p: MotifParams) -> list[Finding]:
         else:
             grown.append([a, b])
     for a, b in grown:
-        if b - a >= _frames(p.min_still_s, fps):
+        if b - a >= frames_in(p.min_still_s, fps):
             inner = radius[a:b][np.isfinite(radius[a:b])]
-            out.append(Finding("stillness", a, b, _score(float(inner.mean()), p.still_deg)))
+            out.append(Finding("stillness", a, b, limit_score(float(inner.mean()), p.still_deg)))
     return out
 
 
@@ -277,7 +277,7 @@ def _suppress_neighbours(found):
     kept = []
     for r in found:
         lag, a, b, _ = r
-        if any(abs(lag - k[0]) <= max(3, 0.15 * lag) and _iou((a, b), (k[1], k[2])) > 0.3
+        if any(abs(lag - k[0]) <= max(3, 0.15 * lag) and iou((a, b), (k[1], k[2])) > 0.3
                for k in kept):
             continue
         kept.append(r)
@@ -285,12 +285,12 @@ def _suppress_neighbours(found):
 
 
 def path_findings(runs, motif: str, limit: float) -> list[Finding]:
-    return [Finding(motif, a, b, _score(mean, limit), a + lag, b + lag, float(lag))
+    return [Finding(motif, a, b, limit_score(mean, limit), a + lag, b + lag, float(lag))
             for lag, a, b, mean in runs]
 
 
 def palindrome_findings(runs, motif: str, limit: float) -> list[Finding]:
-    return [Finding(motif, lo, hi, _score(mean, limit), k - hi + 1, k - lo + 1, None,
+    return [Finding(motif, lo, hi, limit_score(mean, limit), k - hi + 1, k - lo + 1, None,
                     extra={"centre": k / 2.0})
             for k, lo, hi, mean in runs]
 
@@ -300,16 +300,16 @@ def symmetric(zs_deg: np.ndarray, moving: np.ndarray, fps: float, p: MotifParams
     of ``min_symmetric_s`` with Z*'s diagonal under ``symmetric_deg`` that are
     mostly motion (a squat rests a moment at the bottom and at the top, and
     stays one symmetric run; a held symmetric pose alone is stillness)."""
-    diag = _smooth(np.diagonal(zs_deg), _frames(p.smooth_s * 2, fps))
+    diag = _smooth(np.diagonal(zs_deg), frames_in(p.smooth_s * 2, fps))
     out = []
     for a, b in _runs(diag < p.symmetric_deg):
         while a < b and not moving[a]:     # a run starts and ends in motion
             a += 1
         while b > a and not moving[b - 1]:
             b -= 1
-        if b - a >= _frames(p.min_symmetric_s, fps) and moving[a:b].mean() > 0.5:
+        if b - a >= frames_in(p.min_symmetric_s, fps) and moving[a:b].mean() > 0.5:
             out.append(Finding("symmetric", a, b,
-                               _score(float(np.diagonal(zs_deg)[a:b].mean()), p.symmetric_deg)))
+                               limit_score(float(np.diagonal(zs_deg)[a:b].mean()), p.symmetric_deg)))
     return out
 
 
@@ -353,9 +353,9 @@ def _longest_run(mask: np.ndarray) -> int:
 
 
 def state_findings(angle, motif, limit, fps, p, exclude, reflected_diag=None) -> list[Finding]:
-    gap = _frames(p.min_state_gap_s, fps)
-    w = _frames(p.state_halfwidth_s, fps)
-    path_len = _frames(p.min_path_s, fps)
+    gap = frames_in(p.min_state_gap_s, fps)
+    w = frames_in(p.state_halfwidth_s, fps)
+    path_len = frames_in(p.min_path_s, fps)
     n = angle.shape[0]
     out = []
     for a, b, value in state_spots(angle, limit, gap, radius=2 * w):
@@ -367,7 +367,7 @@ def state_findings(angle, motif, limit, fps, p, exclude, reflected_diag=None) ->
         # a path or palindrome through the spot explains it; look at the path limit
         if _on_run(a, b, angle, limit=max(limit, p.path_deg), length=path_len):
             continue
-        out.append(Finding(motif, max(0, a - w), min(n, a + w + 1), _score(value, limit),
+        out.append(Finding(motif, max(0, a - w), min(n, a + w + 1), limit_score(value, limit),
                            max(0, b - w), min(n, b + w + 1), None))
     return out
 
@@ -383,7 +383,7 @@ def anti_phase(z_deg, zs_deg, fps: float, p: MotifParams) -> list[Finding]:
     Windows of ``anti_phase_window_s`` and its multiples up to
     ``anti_phase_max_window_s`` (a knee raise or a twist cycles in 2.5-4 s, a
     stride in 1 s), every 0.5 s. A window is anti-phase when its Z lag profile
-    has a cycle T (:func:`_first_cycle` under ``anti_phase_cycle_deg``), its Z*
+    has a cycle T (:func:`first_cycle` under ``anti_phase_cycle_deg``), its Z*
     diagonal is not symmetric, and Z*'s profile at 0.4-0.6 T is either under
     ``anti_phase_band_deg`` and ``anti_phase_margin_deg`` under the Z* diagonal
     with Z at T under ``path_deg`` (gait: a copy-close cycle, a clean band), or
@@ -393,8 +393,8 @@ def anti_phase(z_deg, zs_deg, fps: float, p: MotifParams) -> list[Finding]:
     Findings carry ``extra["contrast"]`` (median Z − Z* at the half cycle) and
     ``extra["natural"]`` (most of its windows passed only the second rule)."""
     n = z_deg.shape[0]
-    min_lag = _frames(p.min_lag_s, fps)
-    hop = max(1, _frames(0.5, fps))
+    min_lag = frames_in(p.min_lag_s, fps)
+    hop = max(1, frames_in(0.5, fps))
     marked = []
     for window in _anti_phase_windows(n, fps, p):
         max_lag = int(window / 1.5)
@@ -404,7 +404,7 @@ def anti_phase(z_deg, zs_deg, fps: float, p: MotifParams) -> list[Finding]:
         pas = windowed_lag_profiles(z_deg, starts, window, max_lag)
         pbs = windowed_lag_profiles(zs_deg, starts, window, max_lag)
         for s, pa, pb in zip(starts, pas, pbs):
-            cycle = _first_cycle(pa, min_lag, p.anti_phase_cycle_deg, rise=p.path_deg / 2)
+            cycle = first_cycle(pa, min_lag, p.anti_phase_cycle_deg, rise=p.path_deg / 2)
             if cycle is None:
                 continue
             lo, hi = int(np.floor(0.4 * cycle)), int(np.ceil(0.6 * cycle))
@@ -426,7 +426,7 @@ def anti_phase(z_deg, zs_deg, fps: float, p: MotifParams) -> list[Finding]:
         # confidence: how far the band is under the limit (or under Z at the half
         # cycle, when that is higher), and how far under the Z* diagonal (the
         # contrast that makes it anti-phase and not symmetric)
-        score = 0.5 * _score(band, max(p.anti_phase_band_deg, z_half)) + 0.5 * _score(band, diag)
+        score = 0.5 * limit_score(band, max(p.anti_phase_band_deg, z_half)) + 0.5 * limit_score(band, diag)
         out.append(Finding("anti_phase", a, b, score, None, None, period,
                            extra={"contrast": float(np.median([g[5] for g in group])),
                                   "natural": bool(np.mean([g[7] for g in group]) > 0.5)}))
@@ -437,11 +437,11 @@ def _anti_phase_windows(n: int, fps: float, p: MotifParams) -> list[int]:
     """Window lengths (frames) of the anti-phase scan: the base window, then in
     steps of half of it up to the longest (so some window of a bout's own length
     fits inside it), none longer than the clip; [] if too short."""
-    base = _frames(p.anti_phase_window_s, fps)
+    base = frames_in(p.anti_phase_window_s, fps)
     step = max(1, base // 2)
-    longest = max(base, _frames(p.anti_phase_max_window_s, fps))
+    longest = max(base, frames_in(p.anti_phase_max_window_s, fps))
     sizes = sorted({min(n, w) for w in range(base, longest + 1, step)})
-    return [w for w in sizes if w >= 3 * _frames(p.min_lag_s, fps)]
+    return [w for w in sizes if w >= 3 * frames_in(p.min_lag_s, fps)]
 
 
 def windowed_lag_profiles(angle: np.ndarray, starts, window: int, max_lag: int) -> np.ndarray:
@@ -458,7 +458,7 @@ def windowed_lag_profiles(angle: np.ndarray, starts, window: int, max_lag: int) 
     return out
 
 
-def _first_cycle(profile: np.ndarray, min_lag: int, limit: float, rise: float) -> int | None:
+def first_cycle(profile: np.ndarray, min_lag: int, limit: float, rise: float) -> int | None:
     """The first local minimum of a lag profile past min_lag that is under limit
     and that the profile has risen more than ``rise`` to before it."""
     for lag in range(min_lag, profile.size - 1):
@@ -495,10 +495,10 @@ def detect_motifs(z_deg: np.ndarray, zs_deg: np.ndarray, rapidity_dps: np.ndarra
     n = z_deg.shape[0]
     if zs_deg.shape != z_deg.shape or np.shape(rapidity_dps) != (n,):
         raise ParameterError("z_deg, zs_deg and rapidity must describe the same frames")
-    smooth = _frames(p.smooth_s, fps)
-    min_len = _frames(p.min_path_s, fps)
-    min_lag = _frames(p.min_lag_s, fps)
-    reach = _frames(p.palindrome_reach_s, fps)
+    smooth = frames_in(p.smooth_s, fps)
+    min_len = frames_in(p.min_path_s, fps)
+    min_lag = frames_in(p.min_lag_s, fps)
+    reach = frames_in(p.palindrome_reach_s, fps)
 
     still = stillness(z_deg, fps, p)
     still_mask = np.zeros(n, bool)
@@ -578,12 +578,12 @@ def _mostly_still(f: Finding, still_mask) -> bool:
 def _explained_reflection(f: Finding, paths, anti) -> bool:
     lag = f.period
     for a in anti:
-        if _overlap(f.extent, a.extent) > 0.5:
+        if overlap_fraction(f.extent, a.extent) > 0.5:
             phase = (lag / a.period) % 1.0
             if abs(phase - 0.5) < 0.2:
                 return True
     for q in paths:  # symmetric motion: Z* repeats what Z repeats
-        if abs(q.period - lag) <= max(3, 0.15 * lag) and _iou((f.start, f.end), (q.start, q.end)) > 0.3:
+        if abs(q.period - lag) <= max(3, 0.15 * lag) and iou((f.start, f.end), (q.start, q.end)) > 0.3:
             return True
     return False
 
@@ -596,7 +596,7 @@ def _explained_by_anti_phase(f: Finding, anti, p: MotifParams) -> bool:
     for a in anti:
         if not a.extra.get("natural"):
             continue
-        if _overlap(f.extent, a.extent) <= 0.5:
+        if overlap_fraction(f.extent, a.extent) <= 0.5:
             continue
         if any(abs(f.period - k * a.period) <= 0.25 * k * a.period for k in (1, 2)):
             return True
@@ -616,10 +616,10 @@ def _still_or_periodic(f: Finding, still_mask, periodic) -> bool:
 
 
 def _explained_by(f: Finding, others) -> bool:
-    return any(_iou(f.extent, o.extent) > 0.5 for o in others)
+    return any(iou(f.extent, o.extent) > 0.5 for o in others)
 
 
-def _overlap(a, b) -> float:
+def overlap_fraction(a, b) -> float:
     """Fraction of a covered by b."""
     inter = max(0, min(a[1], b[1]) - max(a[0], b[0]))
     return inter / max(1, a[1] - a[0])
@@ -631,7 +631,7 @@ def _non_maximum(findings: list[Finding]) -> list[Finding]:
     out: list[Finding] = []
     for f in sorted(findings, key=lambda f: -f.score):
         same = [k for k, o in enumerate(out) if o.motif == f.motif]
-        if any(_iou(out[k].extent, f.extent) >= 0.5 for k in same):
+        if any(iou(out[k].extent, f.extent) >= 0.5 for k in same):
             continue
         chained = [k for k in same if _same_cycle(out[k], f)]
         if chained:
@@ -688,7 +688,7 @@ def descriptor(findings: list[Finding], z_deg: np.ndarray, zs_deg: np.ndarray,
                     best = max(best, f.score)
         out += [cover.mean(), best]
     za, zb = z_deg[start:end, start:end], zs_deg[start:end, start:end]
-    lags = [_frames(s, fps) for s in DESCRIPTOR_LAGS_S]
+    lags = [frames_in(s, fps) for s in DESCRIPTOR_LAGS_S]
     for m, with_zero in ((za, False), (zb, True)):
         for lag in ([0] if with_zero else []) + lags:
             value = np.diagonal(m, lag).mean() if lag < m.shape[0] else 90.0

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..kinematics import mirror_states
-from . import _kernels
+from . import kernels
 from .metrics import check_metric, check_pair, check_states, check_twins, embed, normalized_weights
 
 #: Default tile side (frames) of the tiled path.
@@ -81,7 +81,7 @@ class _Sides:
         out = np.empty((self.count, n_rows, n_cols), dtype=self.dtype)
         if self.metric == "paper":
             sides = np.stack([b[..., cols] for b in self.b])  # (S, J, 4, cols), contiguous
-            _kernels.paper_similarity(self.a[rows], sides, self.wk, out)
+            kernels.paper_similarity(self.a[rows], sides, self.wk, out)
         else:
             a = self.a[rows]
             for s, b in enumerate(self.b):
@@ -272,7 +272,7 @@ def lag_profiles(q, *, twins=None, metric: str = "paper", weights=None,
 
     def sums(a, b):
         out = np.empty(max_lag + 1)
-        _kernels.lag_similarity_sums(a, b, w, max_lag, squared, out)
+        kernels.lag_similarity_sums(a, b, w, max_lag, squared, out)
         return out
 
     z = sums(q, q) / counts

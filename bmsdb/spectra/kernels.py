@@ -27,7 +27,7 @@ def _add_abs_dots(row, b, k, j0, j1, a0, a1, a2, a3, wk):  # pragma: no cover - 
 
 
 @njit(fastmath=True, cache=True, nogil=True)
-def _add_abs_dots_two_rows(row0, row1, b, k, j0, j1, a00, a01, a02, a03,
+def add_abs_dots_two_rows(row0, row1, b, k, j0, j1, a00, a01, a02, a03,
                            a10, a11, a12, a13, wk):  # pragma: no cover - compiled
     """The same for two rows of A at once, sharing each load of b."""
     for j in range(uint64(j0), uint64(j1)):
@@ -61,7 +61,7 @@ def paper_similarity(a, sides, w, out):  # pragma: no cover - compiled
                     row0[j0:j1] = 0.0
                     row1[j0:j1] = 0.0
                     for k in range(n_joints):
-                        _add_abs_dots_two_rows(row0, row1, b, k, j0, j1,
+                        add_abs_dots_two_rows(row0, row1, b, k, j0, j1,
                                                a[i, k, 0], a[i, k, 1], a[i, k, 2], a[i, k, 3],
                                                a[i + 1, k, 0], a[i + 1, k, 1], a[i + 1, k, 2],
                                                a[i + 1, k, 3], w[k])
