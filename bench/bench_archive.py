@@ -185,13 +185,19 @@ def serve(store: Path, clips: list[str], runs: int) -> dict:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", required=True, help="the Bandai-Namco BVH files (a folder)")
+    parser.add_argument("--data", help="the Bandai-Namco BVH files (a folder)")
     parser.add_argument("--cmu", default=os.fspath(ROOT.parent / "shared" / "mocap" / "cmu"))
     parser.add_argument("--workers", default="1,2")
     parser.add_argument("--limit", type=int, help="at most this many BVH files (a quick run)")
     parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--json")
+    parser.add_argument("--serve-only", metavar="ARCHIVE",
+                        help="only the serve figures, on an archive already ingested")
     args = parser.parse_args()
+    if args.serve_only:
+        return serve_only(Path(args.serve_only), args.runs)
+    if not args.data:
+        parser.error("--data is needed (or --serve-only ARCHIVE)")
     data, cmu = Path(args.data), Path(args.cmu)
     files = sources(data, cmu, args.limit)
     source_bytes = sum(p.stat().st_size for p in files) + sum(
@@ -226,14 +232,27 @@ def main() -> int:
                   f"   CLI p50 {b['p50_ms']:7.1f} p95 {b['p95_ms']:7.1f} ms")
         picks = [r["name"] for r in rows[:: max(1, len(rows) // 8)]][:8]
         out["serve"] = s = serve(store, picks, args.runs)
-        print(f"serve: up in {s['startup_s']} s, {s['rss_after_start_mb']} MB resident; "
-              f"{s['rss_after_archive_page_mb']} MB after the archive page, "
-              f"{s['rss_after_clip_pages_and_queries_mb']} MB after {len(picks)} clip pages and queries")
-        for key in ("archive_page_first_screen", "archive_page_filtered", "archive_page_deeper_pages",
-                    "clip_page_first_visit", "clip_page_again", "phrase_over_http"):
-            print(f"  {key:28s} p50 {s[key]['p50_ms']:7.1f} ms  p95 {s[key]['p95_ms']:7.1f} ms")
+        print_serve(s, len(picks))
     if args.json:
         write_json(Path(args.json), out)
+    return 0
+
+
+def print_serve(s: dict, picks: int) -> None:
+    print(f"serve: up in {s['startup_s']} s, {s['rss_after_start_mb']} MB resident; "
+          f"{s['rss_after_archive_page_mb']} MB after the archive page, "
+          f"{s['rss_after_clip_pages_and_queries_mb']} MB after {picks} clip pages and queries")
+    for key in ("archive_page_first_screen", "archive_page_filtered", "archive_page_deeper_pages",
+                "clip_page_first_visit", "clip_page_again", "phrase_over_http"):
+        print(f"  {key:28s} p50 {s[key]['p50_ms']:7.1f} ms  p95 {s[key]['p95_ms']:7.1f} ms")
+
+
+def serve_only(store: Path, runs: int) -> int:
+    with Archive.open(store) as archive:
+        rows = archive.list_clips()
+    picks = [r["name"] for r in rows[:: max(1, len(rows) // 8)]][:8]
+    print(f"archive {store}: {len(rows)} clips")
+    print_serve(serve(store, picks, runs), len(picks))
     return 0
 
 

@@ -708,9 +708,10 @@ class Archive:
         from .index import maintenance
         return maintenance.status(self.index_folder, self.catalogue)
 
-    def open_pose_index(self):
+    def open_pose_index(self, mapped: bool = False):
+        """The pose index for queries (``mapped``: memory-mapped, for readers only)."""
         from .index import maintenance
-        return maintenance.open_pose_index(self.index_folder, self.catalogue)
+        return maintenance.open_pose_index(self.index_folder, self.catalogue, mapped)
 
     def descriptor_indexes(self) -> dict:
         from .index import maintenance

@@ -182,14 +182,14 @@ def status(folder: Path, catalogue) -> dict:
             "folder": os.fspath(folder)}
 
 
-def open_pose_index(folder: Path, catalogue) -> PoseIndex:
+def open_pose_index(folder: Path, catalogue, mapped: bool = False) -> PoseIndex:
     """The pose index for queries; refused when stale, unless it only lacks clips
-    committed since it was saved."""
+    committed since it was saved. ``mapped``: see :meth:`PoseIndex.open`."""
     state = status(folder, catalogue)
     if not state["exists"]:
         raise StoreError("the archive has no pose index yet; run 'bmsdb index rebuild'",
                          file=os.fspath(folder))
-    pose = PoseIndex.open(folder)
+    pose = PoseIndex.open(folder, mapped=mapped)
     if state["stale"] and not _behind_by_additions(catalogue, pose):
         raise StoreError(f"the pose index is out of date ({state['reason']}); "
                          "run 'bmsdb index rebuild'", file=os.fspath(folder))

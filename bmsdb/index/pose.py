@@ -222,7 +222,11 @@ class PoseIndex:
         return (Path(folder) / "pose.json").exists()
 
     @classmethod
-    def open(cls, folder) -> "PoseIndex":
+    def open(cls, folder, mapped: bool = False) -> "PoseIndex":
+        """``mapped``: for a reader that never writes it (the server): the states and
+        an IVF index's lists are memory-mapped from their files, so only what
+        queries touch is resident, and those pages are the page cache's to drop.
+        (A writer replaces the files by renaming, so a mapping stays whole.)"""
         import faiss
         folder = Path(folder)
         meta_path = folder / "pose.json"
@@ -236,8 +240,9 @@ class PoseIndex:
             raise StoreError("not a bmsdb pose index", file=str(meta_path))
         check_version(FORMAT, meta.get("format_version"), str(meta_path))
         try:
-            index = faiss.read_index(str(folder / "pose.faiss"))
-            states = np.load(folder / "pose-states.npy")
+            ivf = mapped and meta.get("factory", "Flat") != "Flat"
+            index = faiss.read_index(str(folder / "pose.faiss"), faiss.IO_FLAG_MMAP if ivf else 0)
+            states = np.load(folder / "pose-states.npy", mmap_mode="r" if mapped else None)
         except (RuntimeError, OSError, ValueError) as exc:
             raise StoreError(f"unreadable pose index: {exc}", file=str(folder)) from None
         try:

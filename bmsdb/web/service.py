@@ -225,7 +225,8 @@ class PoseIndexHolder:
         with self._lock:
             if self._index is None or stamp != self._stamp:
                 self._index = None
-                index = self.archive.open_pose_index()   # StoreError when missing or stale
+                # mapped: the server only reads it (StoreError when missing or stale)
+                index = self.archive.open_pose_index(mapped=True)
                 if index.factory == "Flat":
                     index.embeddings()   # what every exact scan reads: once, here
                 self._index, self._stamp = index, stamp
