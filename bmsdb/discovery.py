@@ -236,26 +236,21 @@ def discover(archive, params: DiscoveryParams | None = None, *, incremental: boo
     found, total, scanned = compute_matches(states, index.twins, rp, pairs, workers=workers,
                                             scheduler=scheduler, progress=progress)
     table = MatchTable.concat([old, found])
+    families = form_families(table, states, index.twins, rp.window, rp.limit)
+    documents = _family_documents(families, entries)
     figures = {"clips": len(ids), "rows": int(sum(s.shape[0] for s in states.values())),
                "pairs_compared": len(pairs), "window_pairs": total,
                "pruned": round(1.0 - scanned / total, 4) if total else 0.0,
                "matches": len(table), "workers": workers if scheduler is None else None,
-               "scheduler": scheduler}
-    families = _store(archive, table, ids, states, entries, index.twins, params, figures)
-    figures["families"] = families
-    figures["seconds"] = round(time.perf_counter() - t0, 3)
-    with archive.catalogue.session() as session:
-        run = family_rows.last_run(session)
-        run.figures = dict(figures)
-        session.commit()
+               "scheduler": scheduler, "families": len(documents),
+               "seconds": round(time.perf_counter() - t0, 3)}
+    _store(archive, table, ids, params, figures, documents)
     return figures
 
 
-def _store(archive, table, ids, states, entries, twins, params, figures) -> int:
-    """Form the families of a match table and store table and families together."""
-    rp = params.recurrence()
-    families = form_families(table, states, twins, rp.window, rp.limit)
-    documents = _family_documents(families, entries)
+def _store(archive, table, ids, params, figures, documents) -> None:
+    """The match table and the families together: the table under a temporary
+    name, the catalogue committed, then the table renamed into place."""
     arrays = {**table.as_arrays(), "clips": np.asarray(ids, dtype=np.int64)}
     temp = match_file.write_matches(archive.root, arrays, params.to_dict())
     try:
@@ -266,14 +261,13 @@ def _store(archive, table, ids, states, entries, twins, params, figures) -> int:
         temp.unlink(missing_ok=True)
         raise
     match_file.commit_matches(archive.root, temp)
-    return len(documents)
 
 
 def keep_families_current(archive) -> str | None:
     """After an ingest or a removal: when families exist, bring them up to date
     (new clips compared with the rest, removed clips' matches dropped). Returns
     None when there are no families, else 'updated'."""
-    if match_file.read_matches(archive.root) is None:
+    if not match_file.match_path(archive.root).exists():
         return None
     discover(archive, incremental=True)
     return "updated"

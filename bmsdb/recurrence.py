@@ -35,7 +35,7 @@ its distance so far exceeds what a kept path may have.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -217,7 +217,7 @@ def summarise_clip(states: np.ndarray, twins: np.ndarray, params: RecurrencePara
     return ClipSummary(n, moving, u, um, centres, radii)
 
 
-def _tile_bound(window: int, limit: float) -> float:
+def _match_bound(window: int, limit: float) -> float:
     """Largest PAA distance a match can have (module docstring)."""
     return float(np.sqrt(2.0 * window * (1.0 - (1.0 - limit) ** 2))) * (1 + _SUMMARY_SLACK) + _SUMMARY_SLACK
 
@@ -241,7 +241,7 @@ def _mark(gram, qn, cn, reach, moving, lo, bit, flags):  # pragma: no cover - co
 def candidate_flags(qa: ClipSummary, tb: ClipSummary, params: RecurrenceParams) -> np.ndarray:
     """For every (window of A, start in B): bit r set when relation code r may
     match there (the PAA bound, module docstring). -> (windows, rows) uint8."""
-    bound = _tile_bound(params.window, params.limit)
+    bound = _match_bound(params.window, params.limit)
     flags = np.zeros((qa.windows.shape[0], tb.rows), np.uint8)
     if flags.size == 0:
         return flags
@@ -392,7 +392,6 @@ class PairMatches:
     distance: np.ndarray       # mean paper distance
     pairs: int = 0             # (moving window, start) pairs there were
     scanned: int = 0           # of them, those the pruning left to the exact scan
-    extra: dict = field(default_factory=dict)
 
     @classmethod
     def empty(cls, pairs: int = 0) -> "PairMatches":

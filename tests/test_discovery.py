@@ -5,6 +5,7 @@ phrases give nothing; incremental discovery equals discovery from scratch, and
 two Dask workers give what one gives."""
 from __future__ import annotations
 
+import io
 import json
 import shutil
 
@@ -208,6 +209,36 @@ def test_incremental_discovery_and_removal_equal_discovery_from_scratch(tmp_path
     assert all(m["clip"] != "mirror" for f in after for m in f["members"])
     discover(archive, DiscoveryParams())
     assert _strip(family_list(archive)) == _strip(after)
+    archive.close()
+
+
+def test_a_damaged_or_newer_match_table_is_refused_by_name(tmp_path, sources):
+    """A match table that is not one, or from a newer bmsdb: incremental discovery
+    says which file and why and changes nothing; ingest still ingests and says the
+    families were not updated."""
+    from bmsdb.errors import FormatVersionError, StoreError
+    from bmsdb.store.match_file import match_path
+    archive = Archive.init(tmp_path / "archive")
+    _ingest(archive, sources, ["origin", "plain"])
+    discover(archive, DiscoveryParams())
+    before = family_list(archive)
+    path = match_path(archive.root)
+    good = path.read_bytes()
+    path.write_bytes(b"\x00junk" * 100)
+    with pytest.raises(StoreError, match="unreadable match table") as err:
+        discover(archive, incremental=True)
+    assert str(path) in str(err.value)
+    with np.load(io.BytesIO(good)) as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(str(arrays.pop("meta")))
+    np.savez(path, meta=np.array(json.dumps({**meta, "format_version": 99})), **arrays)
+    with pytest.raises(FormatVersionError, match="upgrade bmsdb") as err:
+        discover(archive, incremental=True)
+    assert str(path) in str(err.value)
+    assert family_list(archive) == before
+    report = archive.ingest([sources / "mirror.amc"], asf=sources / "60.asf", fps=60)
+    assert report.ok and any("families were not updated" in w for w in report.warnings)
+    assert family_list(archive) == before
     archive.close()
 
 

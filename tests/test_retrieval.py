@@ -77,6 +77,28 @@ def test_phrase_query_over_the_archive(archive):
         phrase_query(archive, "07_01", 300, 400)          # past the end of the clip
 
 
+def test_a_mapped_pose_index_answers_as_the_loaded_one(archive):
+    """What the server opens (states and an IVF index's lists memory-mapped from
+    their files) gives the same searches and phrase hits as the index read whole."""
+    archive.rebuild_index(factory="IVF4,Flat")
+    loaded = archive.open_pose_index()
+    mapped = archive.open_pose_index(mapped=True)
+    assert mapped.factory == loaded.factory == "IVF4,Flat"
+    assert isinstance(mapped.states, np.memmap) and not isinstance(loaded.states, np.memmap)
+    np.testing.assert_array_equal(mapped.states, loaded.states)
+    queries = loaded.embeddings()[::40]
+    for exact in (True, False):
+        d1, i1 = loaded.search(queries, 20, exact=exact)
+        d2, i2 = mapped.search(queries, 20, exact=exact)
+        np.testing.assert_array_equal(i1, i2)
+        np.testing.assert_allclose(d1, d2)
+    for exact in (True, False):
+        a = phrase_query(archive, "07_01", 20, 85, reflected=True, index=loaded, exact=exact)
+        b = phrase_query(archive, "07_01", 20, 85, reflected=True, index=mapped, exact=exact)
+        assert [(h.clip, h.start, h.end) for h in a] == [(h.clip, h.start, h.end) for h in b]
+        assert a and a[0].clip == "07_90"
+
+
 def test_like_query(archive):
     near = like_query(archive, "07_01", top=3)
     assert [n["clip"] for n in near][0] == "07_90"       # its mirror: the same motifs

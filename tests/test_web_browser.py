@@ -16,7 +16,7 @@ import pytest
 
 from bmsdb.archive import Archive
 from bmsdb.web import open_app
-from bmsdb.web.testing import background_server, chromium_missing, headless_chromium
+from bmsdb.web.testing import background_server, chromium_missing, headless_chromium, wait_for
 from conftest import FIXTURES, ROOT
 
 ARTIFACTS = ROOT / "test-artifacts"
@@ -40,18 +40,6 @@ def browser():
     with headless_chromium(1400, 1500) as driver:
         driver.set_script_timeout(30)
         yield driver
-
-
-def wait_for(driver, script, timeout=30.0, what=None):
-    """Poll a JS expression until it is truthy; its value."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = driver.execute_script(f"return ({script});")
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what or script}")
-        time.sleep(0.05)
 
 
 def shot(driver, name: str) -> Path:

@@ -18,9 +18,10 @@ from bmsdb.archive import Archive
 from bmsdb.discovery import DiscoveryParams, discover, family, family_list, last_run
 from bmsdb.recurrence import RELATION_TABLE, RELATIONS
 from bmsdb.web import open_app
-from bmsdb.web.testing import background_server, chromium_missing, headless_chromium
+from bmsdb.web.testing import background_server, chromium_missing, headless_chromium, wait_for
 from conftest import FIXTURES, ROOT
 from planted_recurrences import COPIES, planted_clips
+from test_web_api import assert_refused, get_json
 
 pytest.importorskip("starlette")
 from starlette.testclient import TestClient  # noqa: E402
@@ -57,20 +58,6 @@ def archive(store):
 def client(store):
     with TestClient(open_app(store, warm=False)) as c:
         yield c
-
-
-def get_json(client, url, status=200):
-    r = client.get(url)
-    assert r.status_code == status, (url, r.status_code, r.text)
-    assert r.headers["content-type"].startswith("application/json")
-    return r.json()
-
-
-def refused(client, url, status):
-    body = get_json(client, url, status)
-    assert set(body) == {"error", "message"} and body["message"]
-    assert "Traceback" not in body["message"]
-    return body
 
 
 def planted_family(families):
@@ -121,7 +108,7 @@ def test_filters_are_the_library_filters(client, archive):
                                           ("min_members=two", 400), ("clip=no_such_clip", 404),
                                           ("clip=..%2Fcatalogue.sqlite", 404)])
 def test_bad_list_requests(client, query, status):
-    refused(client, f"/api/families?{query}", status)
+    assert_refused(client, f"/api/families?{query}", status)
 
 
 def test_one_family_and_unknown_ids(client, archive):
@@ -129,10 +116,10 @@ def test_one_family_and_unknown_ids(client, archive):
         one = get_json(client, f"/api/families/{f['id']}")
         assert one == family(archive, f["id"]) == f
     unknown = max(f["id"] for f in family_list(archive)) + 1000
-    assert refused(client, f"/api/families/{unknown}", 404)["error"] == "NotFoundError"
+    assert assert_refused(client, f"/api/families/{unknown}", 404)["error"] == "NotFoundError"
     for bad in ("0", "-1", "99999999999999999999999"):
-        refused(client, f"/api/families/{bad}", 404)
-    refused(client, "/api/families/abc", 400)
+        assert_refused(client, f"/api/families/{bad}", 404)
+    assert_refused(client, "/api/families/abc", 400)
 
 
 def test_a_clips_families_in_its_document(client, archive):
@@ -149,7 +136,7 @@ def test_a_clips_families_in_its_document(client, archive):
             assert got["here"]
     origin = get_json(client, "/api/clips/origin")["families"]
     assert planted_family(family_list(archive))["id"] in {f["id"] for f in origin}
-    refused(client, "/api/clips/no_such_clip/families", 404)
+    assert_refused(client, "/api/clips/no_such_clip/families", 404)
 
 
 def test_the_relation_table_is_the_librarys(client):
@@ -165,7 +152,7 @@ def test_an_archive_discovery_never_ran_on(tmp_path):
         data = get_json(c, "/api/families")
         assert data["families"] == [] and data["count"] == 0 and data["run"] is None
         assert get_json(c, "/api/clips/09_06")["families"] is None
-        refused(c, "/api/families/1", 404)
+        assert_refused(c, "/api/families/1", 404)
 
 
 def test_the_page_and_its_assets_and_the_navigation(client):
@@ -197,17 +184,6 @@ def browser():
     with headless_chromium(1400, 1300) as driver:
         driver.set_script_timeout(30)
         yield driver
-
-
-def wait_for(driver, script, timeout=30.0, what=None):
-    deadline = time.monotonic() + timeout
-    while True:
-        value = driver.execute_script(f"return ({script});")
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what or script}")
-        time.sleep(0.05)
 
 
 def shot(driver, name):

@@ -47,9 +47,13 @@ def _member_dict(member: FamilyMember, clip: Clip) -> dict:
             "tempo": round(member.tempo, 4), "distance_deg": round(member.distance_deg, 3)}
 
 
-def family_dict(session: Session, family: Family) -> dict:
-    clips = {c.id: c for c in session.scalars(
-        select(Clip).where(Clip.id.in_({m.clip_id for m in family.members})))}
+def _clips_of(session: Session, families) -> dict[int, Clip]:
+    ids = {m.clip_id for f in families for m in f.members}
+    return {c.id: c for c in session.scalars(select(Clip).where(Clip.id.in_(ids)))}
+
+
+def family_dict(session: Session, family: Family, clips: dict | None = None) -> dict:
+    clips = clips if clips is not None else _clips_of(session, [family])
     return {"id": family.id, "size": family.size, "length_s": round(family.length_s, 3),
             "relations": family.relations,
             "members": [_member_dict(m, clips[m.clip_id]) for m in family.members]}
@@ -67,7 +71,9 @@ def list_families(session: Session, min_members: int = 2, relation: str | None =
         query = query.where(Family.id.in_(select(FamilyMember.family_id).join(
             Clip, Clip.id == FamilyMember.clip_id).where(Clip.name == clip)))
     query = query.order_by(Family.size.desc(), Family.length_s.desc(), Family.id)
-    return [family_dict(session, f) for f in session.scalars(query)]
+    families = list(session.scalars(query))
+    clips = _clips_of(session, families)       # one query for every member's clip
+    return [family_dict(session, f, clips) for f in families]
 
 
 def get_family(session: Session, family_id: int) -> dict | None:

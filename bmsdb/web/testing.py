@@ -128,3 +128,15 @@ def generated_clips(fixtures, out, count: int = 300, seed: int = 0) -> list[str]
         names.append(name)
     (out / "sheet.tsv").write_text("\n".join(lines) + "\n")
     return names
+
+
+def wait_for(driver, script, timeout: float = 30.0, what: str | None = None):
+    """Poll a JS expression in the page until it is truthy; its value."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = driver.execute_script(f"return ({script});")
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what or script}")
+        time.sleep(0.05)
