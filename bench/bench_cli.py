@@ -7,7 +7,10 @@ Each command runs --warmup times unmeasured, then --runs times, one after the
 other; prints the median and 90th percentile of each and how much each adds to
 ``python -c pass`` (the goal: within 0.3 s), in wall-clock seconds and in CPU
 seconds (user + system, which other jobs on the machine disturb less). ``ls``
-lists an archive of the bundled fixtures made in a temporary folder.
+lists an archive of the bundled fixtures made in a temporary folder. The
+commands run with bytecode caching on, whatever PYTHONDONTWRITEBYTECODE says,
+as from an installed wheel (pip compiles it): the warm-up runs write
+bmsdb's ``__pycache__``.
 """
 from __future__ import annotations
 
@@ -28,6 +31,10 @@ SCRIPT = Path(sys.executable).parent / "bmsdb"
 BMSDB = [os.fspath(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "bmsdb_cli"]
 
 
+#: the environment of every run: bytecode caching on (see the docstring)
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
 def cpu_seconds() -> float:
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
     return usage.ru_utime + usage.ru_stime
@@ -37,7 +44,7 @@ def seconds_of(argv: list[str]) -> tuple[float, float]:
     """(wall-clock, CPU) seconds of one run."""
     started, cpu = time.perf_counter(), cpu_seconds()
     subprocess.run(argv, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                   check=True)
+                   check=True, env=ENV)
     return time.perf_counter() - started, cpu_seconds() - cpu
 
 

@@ -18,6 +18,10 @@ FORMAT_VERSIONS: dict[str, int] = {
     "bmsdb-matches": 1,        # discovery/matches.npz: every recurrence discovery found
 }
 
+#: The catalogue's schema: the newest script in migrations/versions/ (alembic's
+#: revision; a test checks that it is alembic's head).
+CATALOGUE_REVISION = "0004"
+
 _WHAT = {"bmsdb-archive": "archive", "bmsdb-clip": "clip file", "bmsdb-pose-index": "pose index",
          "bmsdb-descriptors": "descriptor index", "bmsdb-motion-graph": "motion graph", "bmsdb-matches": "match table"}
 

@@ -1,6 +1,6 @@
 """The CLI imports what a command needs when it runs: ``bmsdb --help``,
 ``bmsdb info CLIP`` and ``bmsdb ls`` start without faiss, alembic, numba, the
-web stack (and, but for ``info``, HDF5). Asserted on what each imports, never
+web stack (and, but for ``info``, HDF5; ``ls`` neither numpy nor SQLAlchemy). Asserted on what each imports, never
 on time (bench/bench_cli.py measures the time).
 
 Also what that rests on: every command is listed in cli.main.COMMANDS under
@@ -87,7 +87,8 @@ def test_ls_imports_nothing_heavy(small_archive):
     chains, done = imported(["--store", str(small_archive), "ls"])
     assert done.returncode == 0, done.stderr[-2000:]
     assert "07_01" in done.stdout and "09_06" in done.stdout
-    assert_none_of(HEAVY_BUT_INFO, chains, "bmsdb ls")
+    # a current SQLite catalogue is read with sqlite3 (tests/test_quick_listing.py)
+    assert_none_of(HEAVY_BUT_INFO + ("numpy", "sqlalchemy"), chains, "bmsdb ls")
 
 
 def test_ls_imports_neither_alembic_faiss_nor_the_web_stack(small_archive):

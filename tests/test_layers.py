@@ -27,7 +27,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("search", ("bmsdb.query",)),
     ("archive", ("bmsdb.archive", "bmsdb.resolve", "bmsdb.retrieval", "bmsdb.graphs",
                  "bmsdb.discovery",
-                 "bmsdb.live")),
+                 "bmsdb.live", "bmsdb.listing")),
     ("fronts", ("bmsdb.web",)),
 ]
 #: The package's __init__ re-exports the public names of the layers it needs.

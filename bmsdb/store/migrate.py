@@ -18,10 +18,11 @@ from sqlalchemy import inspect, text
 from sqlalchemy.engine import Engine
 
 from ..errors import FormatVersionError, StoreError
+from ..versions import CATALOGUE_REVISION
 
 #: The newest script in migrations/versions/ (a test checks that it is the
 #: head alembic finds there): a new migration changes it.
-HEAD_REVISION = "0004"
+HEAD_REVISION = CATALOGUE_REVISION
 #: The table where alembic keeps the revision of a database.
 VERSION_TABLE = "alembic_version"
 

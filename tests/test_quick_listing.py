@@ -1,0 +1,129 @@
+"""``bmsdb ls`` reads a current SQLite catalogue with the standard library's
+sqlite3 (bmsdb/store/sqlite_listing.py): its rows must be exactly what the
+catalogue's SQLAlchemy query gives, for every kind of condition, and it must
+step aside (None) whenever the full path has something to do or to say."""
+from __future__ import annotations
+
+import os
+import shutil
+import sqlite3
+
+import pytest
+
+from bmsdb.archive import Archive
+from bmsdb.errors import ParameterError, StoreError
+from bmsdb.listing import list_clips
+from bmsdb.store import sqlite_listing
+from bmsdb.store.catalogue import WHERE_COLUMNS
+from bmsdb.store.folder import SQLITE_NAME, ArchiveFolder
+from conftest import FIXTURES
+
+BVH_FIXTURES = FIXTURES.parent / "bvh"
+
+CONDITIONS = [
+    [], [("name", "07_01")], [("clip", "09_06")], [("subject", "7")], [("subject", "no one")],
+    [("fps", "120")], [("fps", "120.0")], [("frames", "316")], [("id", "2")],
+    [("duration", "2.6333333333333333")], [("format", "amc")], [("format", "bvh")],
+    [("skeleton", "07")], [("rig", "cmu")], [("description", "walk")],
+    [("subject_description", "walking")], [("description", "walk"), ("subject", "7")],
+    [("description", "walk"), ("subject", "8")], [("no_such_key", "x")],
+    [("name", "07_01\x00")], [("key\x00", "x")], [("frames", str(1 << 70))],
+    [("id", str(-(1 << 63)))], [("trial", "1")], [("name", "07_01"), ("name", "09_06")],
+    [("a.b", "x")], [("ünïcode", "x")], [("description", "")],
+    [('say "hi"', "x")], [("$.description", "walk")], [("description", "WALK")],
+]
+
+
+@pytest.fixture(scope="module")
+def archive_store(tmp_path_factory):
+    store = tmp_path_factory.mktemp("listing") / "archive"
+    sources = [FIXTURES / "07_01.amc", FIXTURES / "09_06.amc", FIXTURES / "05_11.amc"]
+    sources += sorted(BVH_FIXTURES.glob("*.bvh"))[:1]
+    with Archive.init(store) as archive:
+        assert archive.ingest(sources, meta=FIXTURES / "cmu-mocap-index.tsv").ok
+    return store
+
+
+def full_path(store, where):
+    with Archive.open(store) as archive:
+        return archive.list_clips(where)
+
+
+def quick_path(store, where):
+    folder = ArchiveFolder.load(store)
+    return sqlite_listing.list_clips(folder.root / SQLITE_NAME, folder.archive_id, where)
+
+
+def test_the_same_keys_are_columns_in_both_paths():
+    assert set(sqlite_listing.COLUMNS) == set(WHERE_COLUMNS)
+
+
+@pytest.mark.parametrize("where", CONDITIONS, ids=repr)
+def test_the_quick_listing_equals_the_catalogues(archive_store, where):
+    quick = quick_path(archive_store, where)
+    assert quick is not None
+    assert quick == full_path(archive_store, where)
+
+
+def test_the_conditions_select_something_and_rows_carry_their_metadata(archive_store):
+    everything = quick_path(archive_store, [])
+    assert len(everything) == 4 and {r["format"] for r in everything} == {"amc", "bvh"}
+    walk = quick_path(archive_store, [("description", "walk")])
+    assert [r["name"] for r in walk] == ["07_01"]
+    assert walk[0]["metadata"]["subject_description"] and walk[0]["subject"] == "7"
+
+
+@pytest.mark.parametrize("where, error", [
+    ([("fps", "fast")], "takes a number"), ([("", "x")], "non-empty KEY"),
+    ([("name", "x")] * 101, "at most 100"),
+])
+def test_a_condition_the_catalogue_refuses_is_left_to_it(archive_store, where, error):
+    assert quick_path(archive_store, where) is None
+    with pytest.raises(ParameterError, match=error):
+        list_clips(archive_store, where)
+
+
+def test_an_older_catalogue_is_left_to_the_archive_which_migrates_it(archive_store, tmp_path):
+    store = tmp_path / "old"
+    shutil.copytree(archive_store, store)
+    with sqlite3.connect(store / SQLITE_NAME) as conn:
+        conn.execute("UPDATE alembic_version SET version_num = '0003'")
+    conn.close()
+    assert quick_path(store, []) is None
+    # 0004 only added tables, so marking the catalogue 0003 makes alembic create
+    # them again: drop them first, as a real 0003 catalogue would be
+    with sqlite3.connect(store / SQLITE_NAME) as conn:
+        for table in ("family_members", "families", "discovery_runs"):
+            conn.execute(f"DROP TABLE IF EXISTS {table}")
+    conn.close()
+    assert list_clips(store, []) == full_path(archive_store, [])
+    assert quick_path(store, []) is not None   # migrated to the head: quick again
+
+
+def test_another_archives_catalogue_is_refused_by_the_archive(archive_store, tmp_path):
+    store = tmp_path / "other"
+    shutil.copytree(archive_store, store)
+    with sqlite3.connect(store / SQLITE_NAME) as conn:
+        conn.execute("UPDATE archive_info SET value = 'someone-else' WHERE key = 'archive_id'")
+    conn.close()
+    assert quick_path(store, []) is None
+    with pytest.raises(StoreError, match="belongs to archive someone-else"):
+        list_clips(store, [])
+
+
+def test_a_folder_this_process_may_not_write_is_left_to_the_full_path(archive_store,
+                                                                      monkeypatch):
+    """(The full path opens such a SQLite file read-only or immutable.)"""
+    monkeypatch.setattr(sqlite_listing.os, "access", lambda path, mode: False)
+    assert quick_path(archive_store, []) is None
+
+
+def test_a_damaged_catalogue_is_explained_by_the_full_path(archive_store, tmp_path):
+    store = tmp_path / "damaged"
+    shutil.copytree(archive_store, store)
+    for debris in store.glob(SQLITE_NAME + "-*"):
+        debris.unlink()
+    (store / SQLITE_NAME).write_bytes(b"not a database at all" * 100)
+    assert quick_path(store, []) is None
+    with pytest.raises(StoreError):
+        list_clips(store, [])
