@@ -1,6 +1,7 @@
 """Natural repeats: phrase queries, segmentation and motifs on human-labelled takes.
 
     .venv/bin/python bench/bench_natural.py [../shared/annotations/mocap6] [--cmu ...]
+        [--only retrieval|segmentation|motifs ...]
 
 The takes are CMU 13_29, 13_30, 13_31 (twelve exercises labelled per 0.1 s by
 people; bouts.json). Reports, in one run:
@@ -344,11 +345,14 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("mocap6", nargs="?", default=str(ROOT.parent / "shared" / "annotations" / "mocap6"))
     parser.add_argument("--cmu", default=str(ROOT.parent / "shared" / "mocap" / "cmu"))
+    parts = {"retrieval": retrieval, "segmentation": segmentation, "motifs": motifs_per_bout}
+    parser.add_argument("--only", choices=sorted(parts), action="append",
+                        help="run only this part (repeatable); all three by default")
     args = parser.parse_args()
     takes = load_takes(Path(args.mocap6), Path(args.cmu))
-    retrieval(takes)
-    segmentation(takes)
-    motifs_per_bout(takes)
+    for name, run in parts.items():
+        if not args.only or name in args.only:
+            run(takes)
 
 
 if __name__ == "__main__":
