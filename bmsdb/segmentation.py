@@ -1,16 +1,22 @@
 """Segmentation: where in a take the activity changes.
 
 Pure array code over a clip's Z as equivalent angles (degrees, N×N, at ``fps``).
-The self-similarity 1 − θ/90° is block-averaged to about ``SEGMENT_FPS``; Foote's
-novelty (a Gaussian-tapered checkerboard kernel slid along the identity axis) is
-computed at several kernel widths, since a change between two long bouts and
-one between short bouts show at different scales; each curve is normalised by
-its own robust spread and the curves are averaged. Near the ends of the take the
-kernel is cut to the part inside it and renormalised, so a boundary a second
-from an end is found like any other. A boundary is a peak that is the highest
-within ``min_gap_s`` and stands out from the curve's *local* statistics (median
-and spread over ``context_s`` around it) by ``threshold`` — not against the
-take's maximum, which one strong change (or an edge) would set for all.
+The self-similarity 1 − θ/90° is block-averaged to about ``SEGMENT_FPS``. An
+exercise, a gait, a dance step is rhythmic: two stretches of the same activity
+hold the same poses but in another phase, so pose against pose they look unlike
+(the checkerboard inside a bout). Each pose is therefore compared with its best
+match within ``cycle_s`` of the other (a sliding maximum over one axis, made
+symmetric), which makes a bout of one activity a uniform block whatever its
+phase. Foote's novelty (a Gaussian-tapered checkerboard kernel slid along the
+identity axis) is computed on that at several kernel widths, since a change
+between two long bouts and one between short bouts show at different scales;
+each curve is normalised by its own robust spread and the curves are averaged.
+Near the ends of the take the kernel is cut to the part inside it and
+renormalised, so a boundary a second from an end is found like any other. A
+boundary is a peak that is the highest within ``min_gap_s`` and stands out from
+the curve's *local* statistics (median and spread over ``context_s`` around it)
+by ``threshold`` — not against the take's maximum, which one strong change (or
+an edge) would set for all.
 """
 from __future__ import annotations
 
@@ -26,16 +32,20 @@ SEGMENT_FPS = 10.0   # phrases last seconds: their boundaries need no finer time
 @dataclass(frozen=True)
 class SegmentParams:
     """Kernel widths (full width, seconds), the least gap between boundaries, the
-    window of local statistics and how far (in local spreads) a peak must stand out."""
+    window of local statistics and how far (in local spreads) a peak must stand out;
+    the window a pose's best match is sought in (a movement cycle: a stride, a
+    jumping jack, one knee raise last about 1–1.5 s)."""
 
     kernels_s: tuple[float, ...] = (3.0, 6.0, 12.0)
     min_gap_s: float = 3.0
     context_s: float = 20.0
     threshold: float = 1.0
     edge_s: float = 1.0          # no boundary closer than this to an end
+    cycle_s: float = 1.5
 
     def __post_init__(self):
-        values = (*self.kernels_s, self.min_gap_s, self.context_s, self.threshold, self.edge_s)
+        values = (*self.kernels_s, self.min_gap_s, self.context_s, self.threshold, self.edge_s,
+                  self.cycle_s)
         if not self.kernels_s or not all(np.isfinite(v) and v > 0 for v in values):
             raise ParameterError(f"segmentation parameters must be positive: {self}")
 
@@ -51,6 +61,19 @@ def block_similarity(z_deg: np.ndarray, fps: float) -> tuple[np.ndarray, int]:
         sim = np.pad(sim, ((0, pad), (0, pad)), mode="edge")
         sim = sim.reshape(m, step, m, step).mean(axis=(1, 3))
     return sim, step
+
+
+def phase_free_similarity(sim: np.ndarray, reach: int) -> np.ndarray:
+    """Each cell the best similarity of row i's pose to the poses within ``reach``
+    blocks of column j, averaged with its transpose: (m, m) -> (m, m), symmetric.
+    Where the window passes an edge it holds only the cells inside."""
+    if reach < 1:
+        return sim
+    m = sim.shape[0]
+    padded = np.full((m, m + 2 * reach), -np.inf)
+    padded[:, reach:reach + m] = sim
+    best = np.lib.stride_tricks.sliding_window_view(padded, 2 * reach + 1, axis=1).max(axis=2)
+    return (best + best.T) / 2
 
 
 def checkerboard(half: int) -> np.ndarray:
@@ -85,17 +108,20 @@ def foote_novelty(sim: np.ndarray, half: int) -> np.ndarray:
 
 def novelty_curves(z_deg: np.ndarray, fps: float, params: SegmentParams | None = None
                    ) -> tuple[np.ndarray, int]:
-    """Novelty at each kernel width, at the block rate, each divided by its own
-    robust spread: (N, N) -> ((K, m), step)."""
+    """Novelty at each kernel width on the phase-free similarity, at the block rate
+    (mean similarity within the two sides minus across them): (N, N) -> ((K, m), step)."""
     p = params or SegmentParams()
     sim, step = block_similarity(z_deg, fps)
     rate = fps / step
-    curves = []
-    for width in p.kernels_s:
-        curve = foote_novelty(sim, max(2, int(round(width * rate / 2))))
-        spread = np.median(np.abs(curve - np.median(curve))) + 1e-9
-        curves.append(curve / spread)
+    sim = phase_free_similarity(sim, int(round(p.cycle_s * rate / 2)))
+    curves = [foote_novelty(sim, max(2, int(round(width * rate / 2)))) for width in p.kernels_s]
     return np.asarray(curves), step
+
+
+def normalised(curves: np.ndarray) -> np.ndarray:
+    """Each curve (K, m) divided by its own robust spread (median absolute deviation)."""
+    centre = np.median(curves, axis=1, keepdims=True)
+    return curves / (np.median(np.abs(curves - centre), axis=1, keepdims=True) + 1e-9)
 
 
 def pick_boundaries(curve: np.ndarray, rate: float, params: SegmentParams | None = None) -> list[int]:
@@ -132,7 +158,7 @@ def segment(z_deg: np.ndarray, fps: float, params: SegmentParams | None = None
     p = params or SegmentParams()
     curves, step = novelty_curves(z_deg, fps, p)
     rate = fps / step
-    peaks = pick_boundaries(curves.mean(axis=0), rate, p)
+    peaks = pick_boundaries(normalised(curves).mean(axis=0), rate, p)
     cuts = [min(n - 1, t * step + step // 2) for t in peaks]
     bounds = [0] + cuts + [n]
     return [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]

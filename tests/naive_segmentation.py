@@ -1,5 +1,6 @@
-"""The obvious reference for segmentation: block means, Foote's kernel cell by
-cell, local statistics window by window."""
+"""The obvious reference for segmentation: block means, each pose's best match
+within a cycle of the other, Foote's kernel cell by cell, local statistics
+window by window."""
 from __future__ import annotations
 
 import math
@@ -18,6 +19,13 @@ def block_similarity(z_deg, fps):
                      for i in range(a * step, a * step + step) for j in range(b * step, b * step + step)]
             out[a, b] = sum(cells) / len(cells)
     return out, step
+
+
+def phase_free(sim, reach):
+    m = len(sim)
+    best = [[max(sim[i][k] for k in range(max(0, j - reach), min(m, j + reach + 1)))
+             for j in range(m)] for i in range(m)]
+    return [[(best[i][j] + best[j][i]) / 2 for j in range(m)] for i in range(m)]
 
 
 def novelty(sim, half):
@@ -42,9 +50,10 @@ def novelty(sim, half):
 
 
 def segment(z_deg, fps, kernels_s=(3.0, 6.0, 12.0), min_gap_s=3.0, context_s=20.0,
-            threshold=1.0, edge_s=1.0):
+            threshold=1.0, edge_s=1.0, cycle_s=1.5):
     sim, step = block_similarity(z_deg, fps)
     rate = fps / step
+    sim = phase_free(sim.tolist(), int(round(cycle_s * rate / 2)))
     curves = []
     for width in kernels_s:
         c = novelty(sim, max(2, int(round(width * rate / 2))))

@@ -96,21 +96,48 @@ def test_segmentation_equals_its_slow_reference():
     assert segment(z, rate) == naive_segmentation.segment(z.tolist(), rate)
 
 
-def test_segmentation_finds_where_the_exercise_changes():
-    """Boundaries within 2 s of the labelled ones, near the ends too (13_30's
-    jumping jacks end 1.8 s in); pooled over the three takes, F >= 0.85."""
-    hits = labelled = found = 0
+@pytest.fixture(scope="module")
+def found_boundaries():
+    """{take: (boundaries segmentation found, labelled ones)}, seconds, ends left out."""
+    out = {}
     for take, take_bouts in bouts().items():
         z, idx, rate = take_spectrum(take)
         cuts = np.array([idx[a] / 120 for a, _ in segment(z, rate)[1:]])
-        truth = [b["start"] / 120 for b in take_bouts[1:]]
-        used = set()
-        for t in truth:
-            near = [k for k, c in enumerate(cuts) if abs(c - t) <= 2 and k not in used]
-            if near:
-                used.add(min(near, key=lambda k: abs(cuts[k] - t)))
-                hits += 1
+        out[take] = cuts, [b["start"] / 120 for b in take_bouts[1:]]
+    return out
+
+
+def matched(cuts, truth, window):
+    """Labelled boundaries with a found one within ``window`` s, each found one used once."""
+    used, hits = set(), 0
+    for t in truth:
+        near = [k for k, c in enumerate(cuts) if abs(c - t) <= window and k not in used]
+        if near:
+            used.add(min(near, key=lambda k: abs(cuts[k] - t)))
+            hits += 1
+    return hits
+
+
+def test_segmentation_finds_where_the_exercise_changes(found_boundaries):
+    """Boundaries within 2 s of the labelled ones, near the ends too (13_30's
+    jumping jacks end 1.8 s in); pooled over the three takes, F >= 0.85."""
+    hits = labelled = found = 0
+    for cuts, truth in found_boundaries.values():
+        hits += matched(cuts, truth, 2)
         labelled += len(truth)
         found += cuts.size
     precision, recall = hits / found, hits / labelled
     assert 2 * precision * recall / (precision + recall) >= 0.85, (precision, recall)
+
+
+def test_segmentation_places_boundaries_within_a_second(found_boundaries):
+    """Issue 18's goal, read as bench/bench_natural.py reads it (mir_eval's boundary
+    detection, ±1 s, F per take then averaged): >= 0.85 (0.889 when written: every
+    boundary of 13_29 and 13_30 within 1 s, 13_31's bouts after standing and its
+    1.8 s of twisting missed, nothing found that is not labelled)."""
+    scores = []
+    for cuts, truth in found_boundaries.values():
+        hits = matched(cuts, truth, 1)
+        p, r = hits / max(1, cuts.size), hits / len(truth)
+        scores.append(2 * p * r / (p + r) if hits else 0.0)
+    assert np.mean(scores) >= 0.85, scores

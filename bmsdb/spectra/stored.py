@@ -21,7 +21,8 @@ frames are :func:`bmsdb.motifs.analysis_frames`, M of them):
 Why these bounds (:func:`spectra_params`): motif analysis cuts a take into windows
 of ``MAX_ANALYSIS_FRAMES`` (1800) analysis frames and looks at every pair inside
 a window, so the lag bound is that window: every value analysis reads is stored.
-Past ``exact_lags`` (8 s: the novelty kernel's 6 s, the anti-phase window's 3 s
+Past ``exact_lags`` (13.5 s: the widest novelty kernel's 12 s with the 1.5 s
+within which segmentation seeks a pose's best match, the anti-phase window's 3 s
 and the descriptor lags' 2 s all average inside it) analysis only compares values
 with its thresholds after a 3-frame smoothing, so there a value above the
 ceiling (3 × the largest such threshold, 12°: 36°) is stored as the ceiling —
@@ -83,8 +84,10 @@ def spectra_params(motif_params: MotifParams | None = None) -> SpectraParams:
     largest threshold compared at long lags."""
     p = motif_params or MotifParams()
     fps = p.analysis_fps
-    # the widest novelty kernel of the segmentation, the longest anti-phase scan
-    averaged_s = max(max(SegmentParams().kernels_s), p.anti_phase_max_window_s,
+    # the widest novelty kernel of the segmentation with its best-match window, the
+    # longest anti-phase scan
+    seg = SegmentParams()
+    averaged_s = max(max(seg.kernels_s) + seg.cycle_s, p.anti_phase_max_window_s,
                      p.min_still_s, 2.0)
     exact = int(math.ceil(averaged_s * fps)) + int(math.ceil(fps / 10.0)) + 1
     smoothing = max(1, int(round(p.smooth_s * fps)))
