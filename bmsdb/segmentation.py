@@ -16,7 +16,10 @@ renormalised, so a boundary a second from an end is found like any other. A
 boundary is a peak that is the highest within ``min_gap_s`` and stands out from
 the curve's *local* statistics (median and spread over ``context_s`` around it)
 by ``threshold`` — not against the take's maximum, which one strong change (or
-an edge) would set for all.
+an edge) would set for all — and whose two sides differ by at least
+``min_contrast_deg`` (the mean over the kernel widths of the within-minus-across
+similarity, × 90°): the spreads are relative, and on a take of one activity
+(a plain walk) some peak always stands out from them.
 """
 from __future__ import annotations
 
@@ -34,7 +37,8 @@ class SegmentParams:
     """Kernel widths (full width, seconds), the least gap between boundaries, the
     window of local statistics and how far (in local spreads) a peak must stand out;
     the window a pose's best match is sought in (a movement cycle: a stride, a
-    jumping jack, one knee raise last about 1–1.5 s)."""
+    jumping jack, one knee raise last about 1–1.5 s) and the least contrast, in
+    degrees of mean equivalent angle, between the two sides of a boundary."""
 
     kernels_s: tuple[float, ...] = (3.0, 6.0, 12.0)
     min_gap_s: float = 3.0
@@ -42,10 +46,11 @@ class SegmentParams:
     threshold: float = 1.0
     edge_s: float = 1.0          # no boundary closer than this to an end
     cycle_s: float = 1.5
+    min_contrast_deg: float = 8.0
 
     def __post_init__(self):
         values = (*self.kernels_s, self.min_gap_s, self.context_s, self.threshold, self.edge_s,
-                  self.cycle_s)
+                  self.cycle_s, self.min_contrast_deg)
         if not self.kernels_s or not all(np.isfinite(v) and v > 0 for v in values):
             raise ParameterError(f"segmentation parameters must be positive: {self}")
 
@@ -124,9 +129,12 @@ def normalised(curves: np.ndarray) -> np.ndarray:
     return curves / (np.median(np.abs(curves - centre), axis=1, keepdims=True) + 1e-9)
 
 
-def pick_boundaries(curve: np.ndarray, rate: float, params: SegmentParams | None = None) -> list[int]:
+def pick_boundaries(curve: np.ndarray, rate: float, params: SegmentParams | None = None,
+                    contrast: np.ndarray | None = None) -> list[int]:
     """Peaks of a novelty curve (m,) at ``rate``: highest within the gap, over the
-    local median by ``threshold`` local spreads, not within ``edge_s`` of an end."""
+    local median by ``threshold`` local spreads, not within ``edge_s`` of an end,
+    and, if ``contrast`` (m,) is given (similarity within minus across), with at
+    least ``min_contrast_deg`` / 90° of it."""
     p = params or SegmentParams()
     m = curve.size
     gap = max(1, int(round(p.min_gap_s * rate)))
@@ -140,7 +148,8 @@ def pick_boundaries(curve: np.ndarray, rate: float, params: SegmentParams | None
         local = curve[max(0, t - context):t + context + 1]
         centre = np.median(local)
         spread = np.median(np.abs(local - centre)) + 1e-9
-        if curve[t] > centre + p.threshold * spread and curve[t] > 0:
+        if curve[t] > centre + p.threshold * spread and curve[t] > 0 and (
+                contrast is None or contrast[t] * 90.0 >= p.min_contrast_deg):
             found.append(t)
     return found
 
@@ -158,7 +167,7 @@ def segment(z_deg: np.ndarray, fps: float, params: SegmentParams | None = None
     p = params or SegmentParams()
     curves, step = novelty_curves(z_deg, fps, p)
     rate = fps / step
-    peaks = pick_boundaries(normalised(curves).mean(axis=0), rate, p)
+    peaks = pick_boundaries(normalised(curves).mean(axis=0), rate, p, contrast=curves.mean(axis=0))
     cuts = [min(n - 1, t * step + step // 2) for t in peaks]
     bounds = [0] + cuts + [n]
     return [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]

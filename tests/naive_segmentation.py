@@ -1,6 +1,6 @@
 """The obvious reference for segmentation: block means, each pose's best match
 within a cycle of the other, Foote's kernel cell by cell, local statistics
-window by window."""
+window by window, the contrast at each peak."""
 from __future__ import annotations
 
 import math
@@ -50,15 +50,17 @@ def novelty(sim, half):
 
 
 def segment(z_deg, fps, kernels_s=(3.0, 6.0, 12.0), min_gap_s=3.0, context_s=20.0,
-            threshold=1.0, edge_s=1.0, cycle_s=1.5):
+            threshold=1.0, edge_s=1.0, cycle_s=1.5, min_contrast_deg=8.0):
     sim, step = block_similarity(z_deg, fps)
     rate = fps / step
     sim = phase_free(sim.tolist(), int(round(cycle_s * rate / 2)))
-    curves = []
+    curves, raw = [], []
     for width in kernels_s:
         c = novelty(sim, max(2, int(round(width * rate / 2))))
+        raw.append(c)
         curves.append(c / (np.median(np.abs(c - np.median(c))) + 1e-9))
     curve = np.mean(curves, axis=0)
+    contrast = np.mean(raw, axis=0)
     m = curve.size
     gap, edge = max(1, round(min_gap_s * rate)), round(edge_s * rate)
     context = max(gap, round(context_s * rate / 2))
@@ -70,7 +72,8 @@ def segment(z_deg, fps, kernels_s=(3.0, 6.0, 12.0), min_gap_s=3.0, context_s=20.
             continue
         local = curve[max(0, t - context):t + context + 1]
         centre = np.median(local)
-        if curve[t] > centre + threshold * (np.median(np.abs(local - centre)) + 1e-9) and curve[t] > 0:
+        if (curve[t] > centre + threshold * (np.median(np.abs(local - centre)) + 1e-9) and curve[t] > 0
+                and contrast[t] * 90 >= min_contrast_deg):
             cuts.append(min(n - 1, t * step + step // 2))
     bounds = [0] + cuts + [n]
     return [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
