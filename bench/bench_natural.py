@@ -289,7 +289,7 @@ def old_segment(z_deg, fps, kernel_s=6.0, min_segment_s=3.0, floor=0.5):
 def segmentation(takes):
     import mir_eval
     print("segmentation: boundaries against the labels (mir_eval.segment.detection, P/R/F)")
-    for name, fn in (("bmsdb.segmentation (multi-scale, local peaks)", segment),
+    for name, fn in (("bmsdb.segmentation (phase-free, multi-scale)", segment),
                      ("before: single scale, floor at half the maximum", old_segment)):
         scores = {1: [], 2: []}
         t0 = time.perf_counter()
