@@ -52,8 +52,12 @@ VERSION = current(FORMAT)
 
 @dataclass(frozen=True)
 class ClipRecord:
-    """Where a graph's clip comes from: an AMC file (``path``, with its ``asf``)
-    or an archive (``archive`` folder, clip ``name``)."""
+    """Where a graph's clip comes from: a motion file (``path``, with its ``asf``
+    for AMC) or an archive (``archive`` folder, clip ``name``). A clip of another
+    rig than the graph's first is retargeted onto that one's skeleton
+    (:mod:`bmsdb.retarget`): ``fps`` and ``frames`` are then the retargeted
+    clip's, and ``retargeted_from`` holds the source's (``{"fps", "frames"}``;
+    format version 2)."""
 
     name: str
     fps: float
@@ -62,6 +66,7 @@ class ClipRecord:
     path: str | None = None
     asf: str | None = None
     archive: str | None = None
+    retargeted_from: dict | None = None
 
 
 @dataclass(frozen=True)
@@ -155,7 +160,8 @@ class MotionGraph:
             float(params["fps"]), int(params["half_window"])
             clips = [ClipRecord(name=str(c["name"]), fps=float(c["fps"]), frames=int(c["frames"]),
                                 skeleton=str(c.get("skeleton", "")), path=c.get("path"),
-                                asf=c.get("asf"), archive=c.get("archive"))
+                                asf=c.get("asf"), archive=c.get("archive"),
+                                retargeted_from=_retargeted_from(c.get("retargeted_from")))
                      for c in doc["clips"]]
             nodes = [Node(int(n["id"]), int(n["clip"]), bool(n["mirrored"]), int(n["start"]),
                           int(n["end"])) for n in doc["nodes"]]
@@ -173,6 +179,12 @@ class MotionGraph:
                     e.kind not in ("continue", "transition"):
                 fail(f"malformed motion graph: edge {e.source} -> {e.target} ({e.kind})")
         return cls(clips, nodes, edges, params, dict(doc.get("unpruned") or {}))
+
+
+def _retargeted_from(source) -> dict | None:
+    if source is None:
+        return None
+    return {"fps": float(source["fps"]), "frames": int(source["frames"])}
 
 
 def save_graph(graph: MotionGraph, path) -> None:
@@ -245,6 +257,7 @@ def build_motion_graph(clips: list[Clip], records: list[ClipRecord] | None = Non
     for c in clips[1:]:
         check_compatible(clips[0], c)
     records = records if records is not None else [record_of(c) for c in clips]
+    retargeted = [r.retargeted_from is not None for r in records]
     fps = clips[0].fps
     pairs = [(a, b) for a in range(len(clips)) for b in range(a, len(clips))]
     found = []  # (clip a, frame i, clip b, frame j, into the mirror, distance)
@@ -252,7 +265,8 @@ def build_motion_graph(clips: list[Clip], records: list[ClipRecord] | None = Non
         for t in clip_splice_points(clips[a], clips[b], mirrored=mirrored, window_s=window_s,
                                     threshold_deg=threshold_deg,
                                     min_separation_s=min_separation_s, min_jump_s=min_jump_s,
-                                    top=top_per_pair, joints=joints, metric=metric):
+                                    top=top_per_pair, joints=joints, metric=metric,
+                                    footing=retargeted[a] or retargeted[b]):
             found.append((a, t.from_frame, b, t.to_frame, t.mirrored, t.distance_deg))
             if a != b:  # W_BA is W_AB transposed (also for the mirror: D(A, B*) = D(A*, B))
                 found.append((b, t.to_frame, a, t.from_frame, t.mirrored, t.distance_deg))

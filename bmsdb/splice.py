@@ -334,7 +334,8 @@ def clip_splice_points(clip_a, clip_b, *, mirrored: bool = False,
                        threshold_deg: float = DEFAULT_THRESHOLD_DEG,
                        min_separation_s: float = DEFAULT_MIN_SEPARATION_S,
                        min_jump_s: float = DEFAULT_MIN_JUMP_S, top: int | None = None,
-                       joints="paper", metric: str = "paper", progress=None) -> list[Transition]:
+                       joints="paper", metric: str = "paper", footing: bool | None = None,
+                       progress=None) -> list[Transition]:
     """Transitions from ``clip_a`` into ``clip_b`` (and its mirror image with
     ``mirrored``), lowest distance first, at most ``top``.
 
@@ -343,12 +344,14 @@ def clip_splice_points(clip_a, clip_b, *, mirrored: bool = False,
     this in both clips count as one; ``min_jump_s``: for a clip against itself,
     the smallest jump |j − i| (the mirrored search has no such limit: i → i* is a
     real change of side). States are the ``joints`` set, heading-free; clips of
-    two rigs compare on the common footing of :mod:`bmsdb.poses` instead.
+    two rigs compare on the common footing of :mod:`bmsdb.poses` instead, and so
+    do any two with ``footing`` (a clip retargeted from another rig: its joints
+    carry that rig's movement, not this one's rest posture).
     """
     check_same_rate(clip_a, clip_b)
     fps = clip_a.fps
     half = frames_of(window_s, fps, "the window") // 2
-    if same_skeleton(clip_a, clip_b):
+    if same_skeleton(clip_a, clip_b) and not footing:
         qa, names = clip_a.states(joints, "heading-free")
         qb, _ = clip_b.states(joints, "heading-free")
         twins = mirror_permutation(clip_a.skeleton, names) if mirrored else None

@@ -14,7 +14,7 @@ FORMAT_VERSIONS: dict[str, int] = {
     "bmsdb-clip": 3,           # one HDF5 file per clip (2: any source format; 3: /spectra)
     "bmsdb-pose-index": 1,     # index/pose.json + pose.faiss + pose-states.npy
     "bmsdb-descriptors": 1,    # index/descriptors-*.json + .faiss
-    "bmsdb-motion-graph": 1,   # bmsdb graph build's JSON
+    "bmsdb-motion-graph": 2,   # bmsdb graph build's JSON (2: clips retargeted across rigs)
     "bmsdb-matches": 1,        # discovery/matches.npz: every recurrence discovery found
 }
 

@@ -20,6 +20,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("sources", ("bmsdb.io",)),
     ("clip", ("bmsdb.clip",)),
     ("analysis", ("bmsdb.spectra", "bmsdb.motifs", "bmsdb.segmentation", "bmsdb.splice",
+                  "bmsdb.retarget",
                   "bmsdb.picture", "bmsdb.compose", "bmsdb.motion_graph", "bmsdb.symmetry",
                   "bmsdb.features", "bmsdb.matching", "bmsdb.live_spectra", "bmsdb.report",
                   "bmsdb.poses", "bmsdb.recurrence", "bmsdb.families")),

@@ -115,6 +115,10 @@ def _asf_from_text(text: str, name: str, **ignored) -> Skeleton:
 
 
 def _write_amc(path, clip, **ignored) -> None:
+    if clip.source_format != "asf":  # nothing could read it back: no ASF says its bones
+        raise ParameterError(f"AMC needs an Acclaim skeleton (ASF); clip {clip.name!r} is on "
+                             f"a {clip.source_format.upper()} rig: write it as .bvh",
+                             file=os.fspath(path))
     from .amc import write_amc
     write_amc(path, clip.motion)
 

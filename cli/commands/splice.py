@@ -138,19 +138,20 @@ def walk(ctx: typer.Context,
          graph_file: str = typer.Argument(..., help="Graph file (from `bmsdb graph build`)."),
          seconds: float = typer.Option(30.0, "--seconds", help="Length of the walk (default 30)."),
          seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (default: fresh)."),
-         out: str = typer.Option(..., "-o", "--out", help="AMC file to write."),
+         out: str = typer.Option(..., "-o", "--out", help="File to write: .amc or .bvh "
+                                 "(without a suffix: the clips' own format)."),
          json: bool = typer.Option(False, "--json", help="Print what was written as JSON.")):
     """Synthesize a random walk through a motion graph: segments joined with their
     heading and root position aligned, blended over the window, written as AMC
-    (with the skeleton's ASF beside it as OUT.asf when there is none)."""
+    (with the skeleton's ASF beside it as OUT.asf when there is none) or BVH."""
     result = graph_walk(graph_file, seconds, out, seed=seed, store=store_of(ctx))
     if json:
         print_json(result)
         return
-    typer.echo(f"wrote {result['amc']}: {result['frames']} frames at {result['fps']:g} fps "
+    typer.echo(f"wrote {result['out']}: {result['frames']} frames at {result['fps']:g} fps "
                f"({result['seconds']:g} s), {result['transitions']} transitions, "
                f"{result['mirrored_segments']} mirrored segments")
     if result["asf"]:
         typer.echo(f"skeleton: {result['asf']} (read it with `bmsdb info {result['amc']}`)")
-    else:
+    elif result["format"] == "amc":
         typer.echo(f"skeleton: that of clip {result['skeleton']} (give it with --asf)")
