@@ -20,11 +20,16 @@ setup: $(STAMP)
 demo: $(STAMP)
 	@bash bench/demo.sh $(BIN) $(DEMO)
 
+# One worker per core (pytest-xdist), a test file per worker at a time so that its
+# module fixtures are built once; PYTEST_WORKERS=0 runs in one process.
+PYTEST_WORKERS ?= auto
+XDIST := -n $(PYTEST_WORKERS) --dist loadfile
+
 test: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not slow" $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q -m "not slow" $(XDIST) $(PYTEST_ARGS)
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q $(XDIST) $(PYTEST_ARGS)
 
 # Every benchmark, one after another (the phrase-query one builds a 1M-frame archive).
 bench: $(STAMP)

@@ -15,6 +15,7 @@ in less time than importing numba takes (so ``bmsdb info`` starts at once).
 from __future__ import annotations
 
 import math
+import re
 import os
 
 import numpy as np
@@ -64,11 +65,21 @@ def parse_amc(data: bytes | str, skeleton: Skeleton, path: str = "<amc>",
                   first_frame=first, extras=extras)
 
 
+_NOT_SPACE = re.compile(rb"\S")
+
+
 def _parse_header(data: bytes, path: str):
     header = {"angle": "deg", "asf": None, "comments": []}
     offset, line = 0, 0
     n = len(data)
     while offset < n:
+        text_at = _NOT_SPACE.search(data, offset)   # a run of blank lines at once
+        blank = n if text_at is None else data.rfind(b"\n", offset, text_at.start()) + 1
+        if blank > offset:
+            # a last line of spaces without its newline is a line too
+            line += data.count(b"\n", offset, blank) + (blank == n and data[-1:] != b"\n")
+            offset = blank
+            continue
         end = data.find(b"\n", offset)
         end = n if end < 0 else end
         raw = data[offset:end].strip()
