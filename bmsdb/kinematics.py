@@ -81,17 +81,23 @@ def _turn_root_into_world(skeleton: Skeleton, q: np.ndarray) -> None:
 
 
 def _compose_other(skeleton, values, scale, other, out) -> None:
+    """The joints of other orders, those of one order composed together (a rig
+    such as Bandai-Namco's has 20 joints of one order: three products, not 60)."""
     n = values.shape[0]
+    by_order: dict[str, list] = {}
     for k, cols, order in other:
-        e = np.zeros((n, 4))
-        e[:, 0] = 1.0
-        for col, axis in zip(cols, order):  # the product left to right
-            e = quaternion_multiply(e, axis_quaternion(axis, values[:, col] * scale))
-        c = skeleton.axes[k]
-        out[:, k, 0] = e[:, 0]
-        out[:, k, 1:] = e[:, 1:] @ c.T  # conjugating by C is (w, C·v)
-        negative = out[:, k, 0] < 0
-        out[negative, k] *= -1.0
+        by_order.setdefault(order, []).append((k, cols))
+    for order, joints in by_order.items():
+        ks = [k for k, _ in joints]
+        cols = np.array([c for _, c in joints])           # (G, len(order))
+        e = np.zeros((n, len(ks), 4))
+        e[..., 0] = 1.0
+        for i, axis in enumerate(order):  # the product left to right
+            e = quaternion_multiply(e, axis_quaternion(axis, values[:, cols[:, i]] * scale))
+        c = skeleton.axes[ks]                               # (G, 3, 3)
+        q = np.concatenate([e[..., :1], np.einsum("gij,ngj->ngi", c, e[..., 1:])], axis=-1)
+        q[q[..., 0] < 0] *= -1.0  # conjugating by C is (w, C·v); w >= 0
+        out[:, ks] = q
 
 
 def joint_translations(skeleton: Skeleton, values: np.ndarray, layout) -> np.ndarray:

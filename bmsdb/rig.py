@@ -38,6 +38,7 @@ rigs (Bandai-Namco, iClone Character Creator) have built-in files in
 """
 from __future__ import annotations
 
+import functools
 import itertools
 import re
 import tomllib
@@ -784,8 +785,10 @@ def rig_text(spec: RigSpec) -> str:
     return "\n".join(out) + "\n"
 
 
+@functools.lru_cache(maxsize=1)
 def builtin_rigs() -> tuple[RigSpec, ...]:
-    """The rig files shipped in ``bmsdb/rigs/`` (Bandai-Namco, iClone CC)."""
+    """The rig files shipped in ``bmsdb/rigs/`` (Bandai-Namco, iClone CC), read
+    once per process (an ingest asks for every BVH file; the specs are frozen)."""
     folder = resources.files("bmsdb") / "rigs"
     return tuple(parse_rig(f.read_text(encoding="utf-8"), path=f"bmsdb/rigs/{f.name}")
                  for f in sorted(folder.iterdir(), key=lambda f: f.name)

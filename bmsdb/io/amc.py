@@ -15,8 +15,9 @@ in less time than importing numba takes (so ``bmsdb info`` starts at once).
 from __future__ import annotations
 
 import math
-import re
 import os
+import re
+import sys
 
 import numpy as np
 
@@ -43,11 +44,12 @@ def parse_amc(data: bytes | str, skeleton: Skeleton, path: str = "<amc>",
               fast: bool | None = None) -> Motion:
     """Parse AMC bytes (or text). ``path`` is only used in error messages;
     ``fast``: use the compiled scan (same result); None: for files of
-    ``FAST_SCAN_MIN_BYTES`` and more."""
+    ``FAST_SCAN_MIN_BYTES`` and more, or any file once numba is loaded (an
+    ingest has loaded it: the plain parser then only costs time)."""
     if isinstance(data, str):
         data = data.encode("utf-8")
     if fast is None:
-        fast = len(data) >= FAST_SCAN_MIN_BYTES
+        fast = len(data) >= FAST_SCAN_MIN_BYTES or "numba" in sys.modules
     bad = first_control_byte(data)
     if bad is not None:
         decode_text(data, path, "AMC", AmcError)  # raises with the line
