@@ -230,7 +230,7 @@ def main() -> int:
             a, b = c["in_process"][name], c["cli"][name]
             print(f"  {name:32s} in-process p50 {a['p50_ms']:7.1f} p95 {a['p95_ms']:7.1f} ms"
                   f"   CLI p50 {b['p50_ms']:7.1f} p95 {b['p95_ms']:7.1f} ms")
-        picks = [r["name"] for r in rows[:: max(1, len(rows) // 8)]][:8]
+        picks = _picks(rows)
         out["serve"] = s = serve(store, picks, args.runs)
         print_serve(s, len(picks))
     if args.json:
@@ -247,10 +247,17 @@ def print_serve(s: dict, picks: int) -> None:
         print(f"  {key:28s} p50 {s[key]['p50_ms']:7.1f} ms  p95 {s[key]['p95_ms']:7.1f} ms")
 
 
+def _picks(rows: list[dict]) -> list[str]:
+    """Eight clips spread over the archive, the longest first (the phrase query
+    takes frames 10-70 of the first)."""
+    spread = rows[:: max(1, len(rows) // 8)][:8]
+    return [r["name"] for r in sorted(spread, key=lambda r: -r["duration_s"])]
+
+
 def serve_only(store: Path, runs: int) -> int:
     with Archive.open(store) as archive:
         rows = archive.list_clips()
-    picks = [r["name"] for r in rows[:: max(1, len(rows) // 8)]][:8]
+    picks = _picks(rows)
     print(f"archive {store}: {len(rows)} clips")
     print_serve(serve(store, picks, runs), len(picks))
     return 0
