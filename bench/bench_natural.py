@@ -43,7 +43,7 @@ from bmsdb.index import PoseIndex  # noqa: E402
 from bmsdb.kinematics import mirror_permutation  # noqa: E402
 from bmsdb.motifs import MOTIFS, MotifParams, analysis_frames, detect_motifs  # noqa: E402
 from bmsdb.poses import POSE_SLOTS, SLOT_TWINS, direction_states  # noqa: E402
-from bmsdb.query import NATURAL_SPACING, make_phrase, search_phrase  # noqa: E402
+from bmsdb.query import DEFAULT_FOOTING, NATURAL_SPACING, make_phrase, search_phrase  # noqa: E402
 from bmsdb.segmentation import segment  # noqa: E402
 from bmsdb.spectra import bilateral_spectra, equivalent_angle, rapidity  # noqa: E402
 from bmsdb.spectra.metrics import embed  # noqa: E402
@@ -194,7 +194,8 @@ def dtw_method(takes):
 
 def build_index(takes, key="states"):
     """A pose index of the takes: joint rotations (``states``, the paper's joints)
-    or the footing the archive indexes (``poses``, bmsdb.poses)."""
+    or the footing the archive indexes (``poses``, bmsdb.poses; the query reads it
+    locally or as stored, its ``footing``)."""
     if key == "poses":
         names, twins = POSE_SLOTS, SLOT_TWINS
     else:
@@ -212,11 +213,18 @@ def retrieval(takes):
     footing = build_index(takes, "poses")
     queries = queries_of(takes)
     methods = {
-        "bmsdb default: the archive's footing, paths 0.8-1.25, 1/4": bmsdb_method(
-            footing, takes, "poses", tempo=(0.8, 1.25), max_deg=None, spacing=NATURAL_SPACING),
-        "bmsdb band, the archive's footing": bmsdb_method(
+        "bmsdb default: footing read locally, paths 0.8-1.25, 1/4": bmsdb_method(
             footing, takes, "poses", tempo=(0.8, 1.25), max_deg=None, spacing=NATURAL_SPACING,
-            variant="band"),
+            footing=DEFAULT_FOOTING),
+        "bmsdb band, footing read locally": bmsdb_method(
+            footing, takes, "poses", tempo=(0.8, 1.25), max_deg=None, spacing=NATURAL_SPACING,
+            variant="band", footing=DEFAULT_FOOTING),
+        "bmsdb before: footing as stored (heading frame)": bmsdb_method(
+            footing, takes, "poses", tempo=(0.8, 1.25), max_deg=None, spacing=NATURAL_SPACING,
+            footing="heading"),
+        "bmsdb band, footing as stored": bmsdb_method(
+            footing, takes, "poses", tempo=(0.8, 1.25), max_deg=None, spacing=NATURAL_SPACING,
+            variant="band", footing="heading"),
         "bmsdb paths 0.8-1.25, spaced 1/4, joint rotations": bmsdb_method(
             index, takes, tempo=(0.8, 1.25), max_deg=None, spacing=NATURAL_SPACING),
         "bmsdb band 0.8-1.25, spaced 1/4": bmsdb_method(index, takes, tempo=(0.8, 1.25), max_deg=None,

@@ -27,11 +27,20 @@ a limb about its own axis is not seen; Y is up. A slot whose roles a rig lacks
 is the identity in every frame.
 
 Within one rig, spectra use the joint rotations themselves (``clip.states``).
+
+Phrase queries read these states *locally* (:func:`local_poses`): each limb
+segment and the head as a swing in the frame of the body part it hangs from
+(thigh in the pelvis, shin in the thigh, foot in the shin, upper arm and head
+in the chest, forearm in the upper arm), as joint rotations are parent-relative.
+The heading frame sees a whole arm move when the trunk bends or twists; the
+local reading sees the elbow bend and the shoulder lift. A pure function of the
+stored states, so the index keeps what it stores.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from .errors import ParameterError
 from .kinematics import forward_kinematics, joint_centres
 from .rotations import (canonical_sign, heading_twist, matrix_to_quaternion,
                         quaternion_conjugate, quaternion_to_matrix, remove_heading)
@@ -126,6 +135,71 @@ def direction_states(clip) -> np.ndarray:
             d = _unit(np.einsum("nij,nj->ni", to_body, at(b) - at(a)))
             out[:, k] = canonical_sign(_swing(_rest_direction(slot), d))
     return out
+
+
+#: how phrase queries read the states: as stored (every segment in the pelvis's
+#: heading frame) or each segment in the frame of the part it hangs from
+FOOTINGS = ("heading", "local")
+#: segment kind -> the kind whose frame it is read in (the pelvis and chest are frames)
+_HANGS_FROM = {"head": "chest", "thigh": "pelvis", "shin": "thigh", "foot": "shin",
+               "upper_arm": "chest", "forearm": "upper_arm"}
+
+
+def _local_plan():
+    """(order, parent, rest, flat) of the compiled reading: the segments, parents
+    first, with the slot whose frame each is read in."""
+    order, parent, rest, flat = [], [], [], []
+    for kind in ("head", "thigh", "shin", "foot", "upper_arm", "forearm"):
+        for side in ("",) if kind == "head" else ("left_", "right_"):
+            up = _HANGS_FROM[kind]
+            order.append(POSE_SLOTS.index(side + kind))
+            parent.append(POSE_SLOTS.index(up if up in ("pelvis", "chest") else side + up))
+            r = _rest_direction(side + kind)
+            rest.append(r)
+            # as _swing: opposite directions turn about an axis in the sagittal
+            # plane where possible, so the mirror keeps it
+            axis = np.cross(r, [1.0, 0, 0]) if abs(r[0]) < 0.9 else np.cross(r, [0, 1.0, 0])
+            flat.append(axis / np.linalg.norm(axis))
+    return (np.array(order, np.intp), np.array(parent, np.intp), np.array(rest, np.float64),
+            np.array(flat, np.float64))
+
+
+_PLAN = None
+
+
+def local_poses(states: np.ndarray) -> np.ndarray:
+    """States on the footing (N, len(POSE_SLOTS), 4), as stored, to the local
+    reading (module docstring): the pelvis and chest as they are; each segment
+    the shortest rotation from its T-pose direction to its direction in the
+    frame of the part it hangs from, that frame being the parent's frame turned
+    by the parent's own local swing (so a frame's twist about its segment is
+    not seen, as on the footing). Frame by frame, and it commutes with the
+    mirror: a reflected or reversed query reads as its source does.
+    -> (N, len(POSE_SLOTS), 4) in the states' float dtype (float64 otherwise), w >= 0."""
+    global _PLAN
+    from ._pose_kernel import local_poses as kernel
+    q = np.asarray(states)
+    if q.ndim != 3 or q.shape[1:] != (len(POSE_SLOTS), 4):
+        raise ParameterError(f"states of shape {q.shape} are not the footing's "
+                         f"(N, {len(POSE_SLOTS)}, 4)")
+    if q.dtype not in (np.float32, np.float64):
+        q = q.astype(np.float64)
+    q = np.ascontiguousarray(q)
+    if _PLAN is None:
+        _PLAN = _local_plan()
+    out = np.empty_like(q)
+    kernel(q, *_PLAN, out)
+    return out
+
+
+def read_footing(states: np.ndarray, footing: str) -> np.ndarray:
+    """The states (N, len(POSE_SLOTS), 4) as a phrase query with this footing
+    compares them (:data:`FOOTINGS`)."""
+    if footing == "heading":
+        return np.asarray(states)
+    if footing == "local":
+        return local_poses(states)
+    raise ParameterError(f"unknown footing {footing!r}; choose one of {', '.join(FOOTINGS)}")
 
 
 def pose_frames(clip) -> np.ndarray:

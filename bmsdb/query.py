@@ -15,6 +15,12 @@ clip's frames, scored by the mean paper distance between the phrase's samples
     product and a sliding maximum per sample; exact copies stay exact (distance
     0) and the band reduces to a path at tempo 1-1.
 
+The footing (``footing``): on the pose index's states (bmsdb.poses), ``local``
+(what an archive's phrase query uses) reads each limb segment and the head in
+the frame of the part it hangs from, as joint rotations are parent-relative;
+``heading`` compares the states as stored (and any other states, joint
+rotations among them). Both sides are read the same way, so copies stay exact.
+
 The K best hits come back whatever their distance, each with a ``confidence``
 (how far under a typical place of the archive it lies); ``max_deg`` (the
 equivalent angle of the mean distance), when given, filters them. Of nearby
@@ -45,6 +51,7 @@ import numpy as np
 from .errors import ParameterError
 from .index.pose import ANALYSIS_FPS, PoseIndex, split_id
 from .kinematics import mirror_states
+from .poses import FOOTINGS, read_footing
 from .spectra.matrices import similarity
 from .spectra.metrics import distance_from_angle, embed, equivalent_angle
 
@@ -57,6 +64,9 @@ VARIANTS = ("paths", "band")
 DEFAULT_VARIANT = "paths"
 #: tempo range a phrase query searches unless told otherwise (issue 12)
 DEFAULT_TEMPO = (0.8, 1.25)
+#: how an archive's phrase query reads the pose index (bmsdb.poses.FOOTINGS): each
+#: segment in the frame of the part it hangs from (issue 18: P@10 0.700 -> 0.806)
+DEFAULT_FOOTING = "local"
 #: hits at least this fraction of the phrase apart (the matrix-profile exclusion zone)
 NATURAL_SPACING = 0.25
 APPROX_ANCHORS = 8
@@ -85,6 +95,7 @@ class Phrase:
     variant: str = DEFAULT_VARIANT
     tempo_range: tuple[float, float] = (1.0, 1.0)
     spacing: float | None = None   # None: hits never overlap; else fraction of the phrase
+    footing: str = "heading"       # how samples and stored states are read (bmsdb.poses.FOOTINGS)
 
 
 @dataclass
@@ -145,9 +156,11 @@ def parse_tempo(text: str) -> tuple[float, float]:
 def make_phrase(states: np.ndarray, fps: float, start: int, end: int, twins: np.ndarray, *,
                 reflected=False, reversed=False, tempo=(1.0, 1.0), max_deg=PHRASE_MAX_DEG,
                 top=10, own_clip=None, rate: float = ANALYSIS_FPS, variant: str = DEFAULT_VARIANT,
-                spacing: float | None = None) -> Phrase:
+                spacing: float | None = None, footing: str = "heading") -> Phrase:
     """Sample frames [start, end) of a state sequence (N, J, 4) at ``rate``.
-    ``max_deg`` None: no filter (what :func:`bmsdb.retrieval.phrase_query` passes)."""
+    ``max_deg`` None: no filter (what :func:`bmsdb.retrieval.phrase_query` passes).
+    ``footing``: ``heading`` compares the states as given; ``local`` (states on
+    the footing of :mod:`bmsdb.poses` only) reads samples and the index locally."""
     n = states.shape[0]
     if not (0 <= start < end <= n):
         raise ParameterError(f"phrase frames [{start}, {end}) are outside the clip's 0..{n}")
@@ -161,6 +174,8 @@ def make_phrase(states: np.ndarray, fps: float, start: int, end: int, twins: np.
         raise ParameterError(f"top must be at least 1, got {top}")
     if variant not in VARIANTS:
         raise ParameterError(f"unknown matching variant {variant!r}; choose one of {', '.join(VARIANTS)}")
+    if footing not in FOOTINGS:
+        raise ParameterError(f"unknown footing {footing!r}; choose one of {', '.join(FOOTINGS)}")
     if spacing is not None and not (0 < spacing <= 1):
         raise ParameterError(f"spacing must be a fraction of the phrase in (0, 1], got {spacing}")
     count = int(np.floor(duration * rate)) + 1
@@ -171,7 +186,7 @@ def make_phrase(states: np.ndarray, fps: float, start: int, end: int, twins: np.
         samples = mirror_states(samples, twins)
     grid = tempo_grid(*tempo, duration, rate)
     return Phrase(samples, offsets, duration, reflected, reversed, grid, max_deg, top, own_clip,
-                  (start, end), variant, (float(tempo[0]), float(tempo[1])), spacing)
+                  (start, end), variant, (float(tempo[0]), float(tempo[1])), spacing, footing)
 
 
 def path_offsets(phrase: Phrase, rate: float = ANALYSIS_FPS) -> np.ndarray:
@@ -357,14 +372,26 @@ def _bounded_starts(phrase: Phrase, sim: np.ndarray, sample_rows: np.ndarray,
                        np.concatenate(bounds).astype(np.float64), floor, typical)
 
 
-def _candidate_rows(phrase: Phrase, index: PoseIndex, anchors: np.ndarray) -> np.ndarray:
-    """Rows of the clips that hold an approximate neighbour of some anchor."""
-    _, ids = index.search(embed(phrase.samples[anchors], dtype=np.float32), APPROX_NEIGHBOURS)
+def _candidate_rows(samples: np.ndarray, index: PoseIndex, anchors: np.ndarray) -> np.ndarray:
+    """Rows of the clips that hold an approximate neighbour of some anchor
+    (samples as the index stores them: faiss holds those)."""
+    _, ids = index.search(embed(samples[anchors], dtype=np.float32), APPROX_NEIGHBOURS)
     clips = np.unique(split_id(ids[ids >= 0])[0])
     ranges = [np.arange(index.entries[int(c)].offset,
                         index.entries[int(c)].offset + index.entries[int(c)].count)
               for c in clips if int(c) in index.entries]
     return np.concatenate(ranges) if ranges else np.zeros(0, np.int64)
+
+
+class _ReadRows:
+    """The index's states read with a footing, row by row as asked for (an
+    approximate search over an IVF index reads only its candidate clips)."""
+
+    def __init__(self, index: PoseIndex, footing: str):
+        self.index, self.footing, self.shape = index, footing, index.states.shape
+
+    def __getitem__(self, rows):
+        return self.index.read_as(self.footing, np.asarray(rows))
 
 
 def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[Hit]:
@@ -379,15 +406,19 @@ def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[
         return []
     limit = np.inf if phrase.max_deg is None else float(distance_from_angle(phrase.max_deg))
     clip_of, start_of, end_of = index.row_tables()
+    stored_samples = phrase.samples
+    phrase = replace(phrase, samples=read_footing(phrase.samples, phrase.footing))
+    whole = exact or index.factory == "Flat"      # every row is read
+    states = index.read_as(phrase.footing) if whole else _ReadRows(index, phrase.footing)
     dense = None
     if exact:
         rows = None
         sample_rows = np.arange(phrase.samples.shape[0])
         if phrase.samples.shape[0] * index.states.shape[0] <= DENSE_LIMIT:
             # float64: the bounds' matrix is then the exact cross-spectrum, read again to verify
-            sim = dense = similarity(phrase.samples, index.states)
+            sim = dense = similarity(phrase.samples, states)
         else:
-            sim = paper_rows(phrase.samples, index.states)
+            sim = paper_rows(phrase.samples, states)
         region_end = end_of
     else:
         sample_rows = np.unique(np.linspace(0, phrase.samples.shape[0] - 1, APPROX_ANCHORS)
@@ -395,12 +426,12 @@ def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[
         if index.factory == "Flat":
             # a flat index is one product per joint: anchors against every frame
             rows, region_end = None, end_of
-            sim = paper_rows(phrase.samples[sample_rows], index.states)
+            sim = paper_rows(phrase.samples[sample_rows], states)
         else:
-            rows = _candidate_rows(phrase, index, sample_rows)
+            rows = _candidate_rows(stored_samples, index, sample_rows)
             if rows.size == 0:
                 return []
-            sim = paper_rows(phrase.samples[sample_rows], index.states[rows])
+            sim = paper_rows(phrase.samples[sample_rows], states[rows])
             # compressed rows: a path may not run past the end of its clip's range
             region_end = np.searchsorted(rows, end_of[rows], side="left")
     cut = limit if exact else limit * APPROX_SLACK
@@ -408,7 +439,7 @@ def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[
     found = _bounded_starts(phrase, sim, sample_rows, region_end, cut, head)
     if rows is not None:
         found.start = rows[found.start]
-    hits = _verify_lazily(phrase, index, found, clip_of, start_of, limit, dense)
+    hits = _verify_lazily(phrase, index, states, found, clip_of, start_of, limit, dense)
     settled = len(hits) == phrase.top and hits[-1].distance + 1e-9 < found.floor
     if np.isfinite(found.floor) and not settled:
         # the head did not settle it: every path under the K-th distance found so far
@@ -419,7 +450,7 @@ def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[
         found.typical = typical
         if rows is not None:
             found.start = rows[found.start]
-        hits = _verify_lazily(phrase, index, found, clip_of, start_of, limit, dense)
+        hits = _verify_lazily(phrase, index, states, found, clip_of, start_of, limit, dense)
     return [replace(h, confidence=_confidence(h.distance, found.typical)) for h in hits]
 
 
@@ -429,7 +460,7 @@ def _confidence(distance: float, typical: float) -> float:
     return float(np.clip(1.0 - distance / typical, 0.0, 1.0))
 
 
-def _verify_lazily(phrase, index, found: _Candidates, clip_of, start_of, limit, dense=None):
+def _verify_lazily(phrase, index, states, found: _Candidates, clip_of, start_of, limit, dense=None):
     """Exact distances in order of bound, stopping once the top K cannot change:
     every unverified candidate's distance is at least its bound, which exceeds
     the K-th kept distance (for approximate mode, the same rule on estimates)."""
@@ -454,8 +485,7 @@ def _verify_lazily(phrase, index, found: _Candidates, clip_of, start_of, limit, 
         if lo >= order.size and order.size < total:   # the head was not enough
             rest = np.setdiff1d(np.arange(total), order, assume_unique=True)
             order = np.concatenate([order, rest[np.argsort(bounds[rest])]])
-        verified.append(_verify(phrase, index.states, found.tempo[batch], found.start[batch], limit,
-                                dense))
+        verified.append(_verify(phrase, states, found.tempo[batch], found.start[batch], limit, dense))
         done += 1
         if done == next_check or lo >= order.size:   # re-rank now and then: O(n log n) in all
             next_check *= 2

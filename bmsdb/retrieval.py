@@ -12,8 +12,8 @@ from .resolve import load_clip, names_a_file
 from .errors import ParameterError, StoreError
 from .motifs import MOTIFS, analyse_clip
 from .poses import direction_states
-from .query import (DEFAULT_MAX_DEG, DEFAULT_TEMPO, DEFAULT_VARIANT, NATURAL_SPACING, Hit,
-                    make_phrase, search_phrase)
+from .query import (DEFAULT_FOOTING, DEFAULT_MAX_DEG, DEFAULT_TEMPO, DEFAULT_VARIANT,
+                    NATURAL_SPACING, Hit, make_phrase, search_phrase)
 from .store.models import Clip as ClipRow
 from .store.models import Segment
 from .store.motif_rows import labels_of, labels_of_motif, segments_of
@@ -24,14 +24,16 @@ def phrase_query(archive, clip: str, start: int, end: int, *, reflected=False, r
                  tempo=DEFAULT_TEMPO, top: int = 10, exact: bool | None = None,
                  max_deg: float | None = DEFAULT_MAX_DEG, fps: float | None = None,
                  variant: str = DEFAULT_VARIANT, spacing: float | None = NATURAL_SPACING,
-                 index=None, states=None) -> list[Hit]:
+                 footing: str = DEFAULT_FOOTING, index=None, states=None) -> list[Hit]:
     """The ``top`` best hits for frames [start, end) of a clip (an archive name or
     a motion file), whatever their distance unless ``max_deg`` filters them; each
     with its distance and a confidence. ``tempo`` (low, high): repeats danced
     that much faster or slower, (1, 1) for the same tempo only; ``variant`` and
     ``spacing``: see :mod:`bmsdb.query`. ``exact`` None: exact for flat indexes,
     approximate for IVF ones. Poses compare on the footing every rig shares
-    (:mod:`bmsdb.poses`), so a phrase of one rig finds its place on another.
+    (:mod:`bmsdb.poses`), so a phrase of one rig finds its place on another;
+    ``footing`` ``local`` (the default) reads each limb segment in the frame of
+    the part it hangs from, ``heading`` as the index stores them.
     ``index``: the archive's pose index already open (a server keeps one), else
     opened here; ``states``: (direction states, fps) of the archive clip, already
     computed."""
@@ -44,7 +46,7 @@ def phrase_query(archive, clip: str, start: int, end: int, *, reflected=False, r
         states = (direction_states(source), source.fps)
     phrase = make_phrase(states[0], states[1], start, end, index.twins, reflected=reflected,
                          reversed=reversed, tempo=tempo, max_deg=max_deg, top=top, own_clip=own,
-                         variant=variant, spacing=spacing)
+                         variant=variant, spacing=spacing, footing=footing)
     return search_phrase(phrase, index, exact=index.factory == "Flat" if exact is None else exact)
 
 

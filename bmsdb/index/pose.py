@@ -128,6 +128,7 @@ class PoseIndex:
         self.entries[clip_id] = ClipEntry(int(clip_id), name, float(fps), int(frames),
                                           self.states.shape[0], m)
         self.states = np.concatenate([self.states, states.astype(np.float32)])
+        self._read = None
         return m
 
     def remove_clip(self, clip_id: int) -> int:
@@ -140,6 +141,7 @@ class PoseIndex:
             keep = np.ones(self.states.shape[0], bool)
             keep[entry.offset:entry.offset + entry.count] = False
             self.states = self.states[keep]
+            self._read = None
             for e in self.entries.values():
                 if e.offset > entry.offset:
                     e.offset -= entry.count
@@ -158,6 +160,25 @@ class PoseIndex:
             self._embeddings = embed(self.states, dtype=np.float32) if self.states.shape[0] else \
                 np.zeros((0, self.dim), np.float32)
         return self._embeddings
+
+    def read_as(self, footing: str, rows=None) -> np.ndarray:
+        """The stored states (or those of ``rows``) as a phrase query with this
+        footing compares them (:data:`bmsdb.poses.FOOTINGS`): ``heading`` as
+        stored, ``local`` each segment in the frame of the part it hangs from,
+        computed once for the whole index and kept (exact scans read it all), or
+        for the given rows only. -> float32 (R, J, 4)."""
+        from ..poses import POSE_SLOTS, read_footing
+        if footing == "heading":
+            return self.states if rows is None else self.states[rows]
+        if self.joint_names != POSE_SLOTS:
+            raise ParameterError(f"the {footing!r} footing reads the poses of bmsdb.poses; this "
+                                 "index holds other joints (read it with footing 'heading')")
+        if rows is not None:
+            return read_footing(np.asarray(self.states[rows], np.float32), footing)
+        kept = getattr(self, "_read", None)
+        if kept is None or kept[0] != footing or kept[1].shape[0] != self.states.shape[0]:
+            kept = self._read = (footing, read_footing(np.asarray(self.states, np.float32), footing))
+        return kept[1]
 
     def row_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For every row of the states array: its clip id, the row where its clip
