@@ -1,5 +1,5 @@
 """Compiled local reading of the pose footing (numba): each segment as a swing
-in the frame of the part it hangs from (:func:`bmsdb.poses.local_poses`, which
+in the frame of the part it hangs from, the trunk's frames levelled (:func:`bmsdb.poses.local_poses`, which
 states the rule; tests/naive_local_poses.py writes it out with matrices)."""
 from __future__ import annotations
 
@@ -10,11 +10,12 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def local_poses(q, order, parent, rest, flat, out):  # pragma: no cover - compiled
-    """q (N, J, 4) as stored; order (S,) segment slots, parents first; parent (S,)
-    the slot whose frame each is read in; rest (S, 3) T-pose directions; flat
-    (S, 3) the turn axis for a segment pointing opposite its rest direction;
-    out (N, J, 4) filled in place (slots not in order copied), w >= 0."""
+def local_poses(q, level, order, parent, rest, flat, out):  # pragma: no cover - compiled
+    """q (N, J, 4) as stored; level (L,) the trunk slots whose frames are levelled
+    before limbs are read in them; order (S,) segment slots, parents first;
+    parent (S,) the slot whose frame each is read in; rest (S, 3) T-pose
+    directions; flat (S, 3) the turn axis for a segment pointing opposite its
+    rest direction; out (N, J, 4) filled in place (slots not in order copied), w >= 0."""
     n, joints = q.shape[0], q.shape[1]
     frame = np.empty(4 * joints)
     for f in range(n):
@@ -22,6 +23,17 @@ def local_poses(q, order, parent, rest, flat, out):  # pragma: no cover - compil
             for c in range(4):
                 out[f, j, c] = q[f, j, c]
                 frame[4 * j + c] = q[f, j, c]
+        for t in range(level.shape[0]):
+            # a trunk frame levelled: turned about its own left axis until its up
+            # is as near the vertical as that axis allows (R·Rx(φ), φ from R's row y)
+            j = level[t]
+            w, a, b, c = q[f, j, 0], q[f, j, 1], q[f, j, 2], q[f, j, 3]
+            phi = math.atan2(2.0 * (b * c - w * a), 1.0 - 2.0 * (a * a + c * c))
+            ch, sh = math.cos(0.5 * phi), math.sin(0.5 * phi)
+            frame[4 * j] = w * ch - a * sh
+            frame[4 * j + 1] = w * sh + a * ch
+            frame[4 * j + 2] = b * ch + c * sh
+            frame[4 * j + 3] = c * ch - b * sh
         for s in range(order.shape[0]):
             k = order[s]
             p = parent[s]

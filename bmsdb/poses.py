@@ -32,9 +32,15 @@ Phrase queries read these states *locally* (:func:`local_poses`): each limb
 segment and the head as a swing in the frame of the body part it hangs from
 (thigh in the pelvis, shin in the thigh, foot in the shin, upper arm and head
 in the chest, forearm in the upper arm), as joint rotations are parent-relative.
-The heading frame sees a whole arm move when the trunk bends or twists; the
-local reading sees the elbow bend and the shoulder lift. A pure function of the
-stored states, so the index keeps what it stores.
+The heading frame sees a whole arm move when the trunk twists or leans; the
+local reading sees the elbow bend and the shoulder lift. The pelvis and chest
+frames are first *levelled* (turned about their left axis, the hip or shoulder
+line, until their up is as near the vertical as that line allows): their pitch
+is where a rig puts its spine joints (CMU and iClone differ by a constant 3.5°
+at the pelvis, 10.8° at the chest, where the hip and shoulder lines agree
+within 0.2°), so read in unlevelled frames the limbs of two rigs would differ
+by 5–16°; in levelled ones by what they differ as stored (0.6–2°). A pure
+function of the stored states, so the index keeps what it stores.
 """
 from __future__ import annotations
 
@@ -146,8 +152,8 @@ _HANGS_FROM = {"head": "chest", "thigh": "pelvis", "shin": "thigh", "foot": "shi
 
 
 def _local_plan():
-    """(order, parent, rest, flat) of the compiled reading: the segments, parents
-    first, with the slot whose frame each is read in."""
+    """(level, order, parent, rest, flat) of the compiled reading: the trunk frames
+    to level, the segments, parents first, with the slot whose frame each is read in."""
     order, parent, rest, flat = [], [], [], []
     for kind in ("head", "thigh", "shin", "foot", "upper_arm", "forearm"):
         for side in ("",) if kind == "head" else ("left_", "right_"):
@@ -160,8 +166,9 @@ def _local_plan():
             # plane where possible, so the mirror keeps it
             axis = np.cross(r, [1.0, 0, 0]) if abs(r[0]) < 0.9 else np.cross(r, [0, 1.0, 0])
             flat.append(axis / np.linalg.norm(axis))
-    return (np.array(order, np.intp), np.array(parent, np.intp), np.array(rest, np.float64),
-            np.array(flat, np.float64))
+    level = np.array([POSE_SLOTS.index("pelvis"), POSE_SLOTS.index("chest")], np.intp)
+    return (level, np.array(order, np.intp), np.array(parent, np.intp),
+            np.array(rest, np.float64), np.array(flat, np.float64))
 
 
 _PLAN = None
@@ -171,9 +178,9 @@ def local_poses(states: np.ndarray) -> np.ndarray:
     """States on the footing (N, len(POSE_SLOTS), 4), as stored, to the local
     reading (module docstring): the pelvis and chest as they are; each segment
     the shortest rotation from its T-pose direction to its direction in the
-    frame of the part it hangs from, that frame being the parent's frame turned
-    by the parent's own local swing (so a frame's twist about its segment is
-    not seen, as on the footing). Frame by frame, and it commutes with the
+    frame of the part it hangs from: the levelled pelvis or chest frame, or the
+    parent segment's frame, which is its parent's turned by its own local swing
+    (so a frame's twist about its segment is not seen, as on the footing). Frame by frame, and it commutes with the
     mirror: a reflected or reversed query reads as its source does.
     -> (N, len(POSE_SLOTS), 4) in the states' float dtype (float64 otherwise), w >= 0."""
     global _PLAN

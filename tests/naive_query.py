@@ -6,6 +6,7 @@ import numpy as np
 from bmsdb.query import Hit, band_windows, path_offsets
 from bmsdb.spectra.metrics import distance_from_angle
 from bmsdb.motifs import analysis_frames
+from bmsdb.poses import read_footing
 
 
 def paper_distance(a, b):
@@ -14,13 +15,17 @@ def paper_distance(a, b):
 
 
 def brute_force_hits(phrase, index):
+    """Samples and stored rows read with the phrase's footing (the reading itself is
+    checked against its own reference, tests/naive_local_poses.py), float32 rows as
+    the index keeps them."""
     limit = np.inf if phrase.max_deg is None else float(distance_from_angle(phrase.max_deg))
+    samples = read_footing(phrase.samples, phrase.footing)
     found = []
     for clip_id, entry in index.entries.items():
-        states = index.clip_states(clip_id).astype(np.float64)
+        states = read_footing(index.clip_states(clip_id), phrase.footing).astype(np.float64)
         idx = analysis_frames(entry.frames, entry.fps, 30.0)
         # every sample against every frame, once
-        table = np.array([[paper_distance(s, f) for f in states] for s in phrase.samples])
+        table = np.array([[paper_distance(s, f) for f in states] for s in samples])
         paths = band_paths if phrase.variant == "band" else uniform_paths
         for t0, first, last, tempo, mean in paths(phrase, table):
             if mean <= limit:
