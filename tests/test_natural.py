@@ -34,7 +34,7 @@ def bouts():
 
 
 def label_at(take_bouts, frame):
-    return next(b["label"] for b in take_bouts if b["start"] <= frame < b["end"])
+    return next((b["label"] for b in take_bouts if b["start"] <= frame < b["end"]), None)
 
 
 @pytest.fixture(scope="module")
@@ -81,6 +81,27 @@ def test_an_exercise_finds_its_own_kind_first_in_the_other_takes(archive, exerci
                 (take, b, first)
             queried += 1
     assert queried >= 2
+
+
+def test_phrase_queries_find_the_same_exercise(archive):
+    """Issue 18's retrieval goal, read as bench/bench_natural.py reads it: the middle
+    2 s of every bout it fits, precision@10 of same-exercise hits (missing hits
+    count as misses), over the archive and over the other takes only. With the
+    default reading (the footing read locally) 0.806 and 0.769 when written (as
+    stored: 0.700 and 0.663; the sliding mean of Z, the best baseline, 0.656)."""
+    labelled = bouts()
+    p, across = [], []
+    for take, take_bouts in labelled.items():
+        for b in take_bouts:
+            if b["end"] - b["start"] < 2.2 * 120:
+                continue
+            hits = phrase_query(archive, take, *middle(b), top=40)
+            same = [label_at(labelled[h.clip], (h.start + h.end) // 2) == b["label"] for h in hits]
+            p.append(sum(same[:10]) / 10)
+            other = [s for s, h in zip(same, hits) if h.clip != take]
+            across.append(sum(other[:10]) / 10)
+    assert len(p) == 16
+    assert np.mean(p) >= 0.79 and np.mean(across) >= 0.74, (np.mean(p), np.mean(across))
 
 
 def take_spectrum(take):

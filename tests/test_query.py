@@ -195,3 +195,80 @@ def test_an_answer_is_never_empty(tmp_path, planted):
     assert search_phrase(phrase, index)[-1].distance_deg > 20
     with pytest.raises(ParameterError):
         make_phrase(states, clips[0].fps, 300, 420, twins, variant="magic")
+
+
+# ---- the local reading of the pose footing (issue 18) ------------------------------------
+def footing_index(tmp_path, clips, factory="Flat"):
+    """An index of the clips' poses on the common footing, as an archive keeps it."""
+    from bmsdb.poses import POSE_SLOTS, SLOT_TWINS, direction_states, pose_states
+    index = PoseIndex(tmp_path / "footing", factory, POSE_SLOTS, SLOT_TWINS)
+    if factory != "Flat":
+        from bmsdb.spectra.metrics import embed
+        index.train(embed(np.concatenate([pose_states(c) for c in clips]), dtype=np.float32))
+    for clip_id, clip in enumerate(clips, start=1):
+        index.add_clip(clip_id, clip.name, pose_states(clip), clip.fps, clip.frames)
+    return index, direction_states(clips[0])
+
+
+def test_the_local_reading_equals_its_slow_reference_and_commutes_with_the_mirror(planted):
+    import naive_local_poses
+    from bmsdb.kinematics import mirror_states
+    from bmsdb.poses import POSE_SLOTS, SLOT_TWINS, direction_states, local_poses
+    clips, _ = planted
+    states = direction_states(clips[0])[::9]
+    # a limb pointing opposite its rest direction in its parent's frame (the flat case)
+    odd = np.tile([1.0, 0, 0, 0], (2, len(POSE_SLOTS), 1))
+    odd[0, POSE_SLOTS.index("left_upper_arm")] = [0, 0, 0, 1]
+    odd[1, POSE_SLOTS.index("right_shin")] = [0, 1, 0, 0]
+    for s in (states, odd):
+        np.testing.assert_allclose(local_poses(s), naive_local_poses.local_poses(s), atol=1e-12)
+    np.testing.assert_allclose(local_poses(mirror_states(states, SLOT_TWINS)),
+                               mirror_states(local_poses(states), SLOT_TWINS), atol=1e-12)
+    f32 = local_poses(states.astype(np.float32))
+    assert f32.dtype == np.float32 and np.abs(f32 - local_poses(states)).max() < 1e-6
+    with pytest.raises(ParameterError):
+        local_poses(states[:, :5])
+
+
+def test_exact_mode_read_locally_equals_the_brute_force_scan(tmp_path, planted):
+    clips, _ = planted
+    index, states = footing_index(tmp_path, clips)
+    for variant, reflected, reversed_, tempo, spacing in (
+            ("paths", False, False, (1, 1), None), ("paths", True, False, (0.75, 1.33), 0.25),
+            ("paths", False, True, (0.8, 1.25), 0.25), ("band", True, True, (0.9, 1.1), None)):
+        phrase = make_phrase(states, clips[0].fps, 300, 420, index.twins, reflected=reflected,
+                             reversed=reversed_, tempo=tempo, max_deg=None, top=12, own_clip=1,
+                             variant=variant, spacing=spacing, footing="local")
+        fast = [h.to_dict() for h in search_phrase(phrase, index, exact=True)]
+        slow = [h.to_dict() for h in brute_force_hits(phrase, index)]
+        assert fast == slow and len(fast) == 12, (variant, reflected, reversed_)
+
+
+def test_planted_mirrors_read_locally_stay_exact(tmp_path, planted):
+    """Mirrored copies at 0.8x, 1x, 1.25x: near 0 on the local reading too (what
+    is left is the index's ~30 Hz rows falling between the samples), found first,
+    in place; approximately too (an IVF index, candidate clips read
+    row by row)."""
+    clips, where = planted
+    index, states = footing_index(tmp_path, clips)
+    phrase = make_phrase(states, clips[0].fps, 300, 420, index.twins, reflected=True,
+                         tempo=(0.75, 1.33), max_deg=None, top=5, own_clip=1, footing="local")
+    hits = search_phrase(phrase, index)
+    assert {h.clip for h in hits[:3]} == {"m1", "m2", "m3"}
+    for h in hits[:3]:
+        lo, hi = where[h.clip]
+        assert abs(h.start - lo) <= 3 and abs(h.end - hi) <= 4 and h.distance_deg < 6
+    ivf, _ = footing_index(tmp_path / "ivf", clips, factory="IVF16,Flat")
+    ivf.nprobe = 4
+    assert {"m1", "m2", "m3"} <= {h.clip for h in search_phrase(phrase, ivf, exact=False)}
+
+
+def test_the_local_reading_needs_the_footing(tmp_path, planted):
+    clips, _ = planted
+    index, twins = build_index(tmp_path, clips[:2])          # joint rotations
+    states, _ = clips[0].states()
+    phrase = make_phrase(states, clips[0].fps, 300, 420, twins, footing="local")
+    with pytest.raises(ParameterError):
+        search_phrase(phrase, index)
+    with pytest.raises(ParameterError):
+        make_phrase(states, clips[0].fps, 300, 420, twins, footing="sideways")
