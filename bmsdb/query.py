@@ -384,14 +384,16 @@ def _candidate_rows(samples: np.ndarray, index: PoseIndex, anchors: np.ndarray) 
 
 
 class _ReadRows:
-    """The index's states read with a footing, row by row as asked for (an
-    approximate search over an IVF index reads only its candidate clips)."""
+    """The index's states read with a footing for the rows an approximate search
+    over an IVF index reads (its candidate clips): read once, looked up by row."""
 
-    def __init__(self, index: PoseIndex, footing: str):
-        self.index, self.footing, self.shape = index, footing, index.states.shape
+    def __init__(self, index: PoseIndex, footing: str, rows: np.ndarray):
+        self.rows = np.unique(rows)
+        self.read = index.read_as(footing, self.rows)
+        self.shape = index.states.shape
 
     def __getitem__(self, rows):
-        return self.index.read_as(self.footing, np.asarray(rows))
+        return self.read[np.searchsorted(self.rows, rows)]
 
 
 def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[Hit]:
@@ -408,8 +410,8 @@ def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[
     clip_of, start_of, end_of = index.row_tables()
     stored_samples = phrase.samples
     phrase = replace(phrase, samples=read_footing(phrase.samples, phrase.footing))
-    whole = exact or index.factory == "Flat"      # every row is read
-    states = index.read_as(phrase.footing) if whole else _ReadRows(index, phrase.footing)
+    # every row is read (an approximate IVF search reads its candidate clips' below)
+    states = index.read_as(phrase.footing) if exact or index.factory == "Flat" else None
     dense = None
     if exact:
         rows = None
@@ -431,6 +433,10 @@ def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[
             rows = _candidate_rows(stored_samples, index, sample_rows)
             if rows.size == 0:
                 return []
+            if phrase.footing == "heading" or rows.size > index.states.shape[0] // 4:
+                states = index.read_as(phrase.footing)   # most rows: read all once, and keep
+            else:
+                states = _ReadRows(index, phrase.footing, rows)
             sim = paper_rows(phrase.samples[sample_rows], states[rows])
             # compressed rows: a path may not run past the end of its clip's range
             region_end = np.searchsorted(rows, end_of[rows], side="left")

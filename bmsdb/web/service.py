@@ -52,6 +52,7 @@ from ..motifs import MOTIF_TABLE, MOTIFS, analyse_clip
 from ..poses import direction_states
 from ..picture import MAX_SIDE, ContrastMap, block_for, render_spectra, states_picture
 from ..recurrence import RELATION_TABLE
+from ..query import DEFAULT_FOOTING
 from ..retrieval import clip_motifs, phrase_query
 from ..spectra import block_mean_spectra, clip_states, equivalent_angle, frame_distances
 from ..store.symmetry_rows import stored_symmetry
@@ -229,6 +230,7 @@ class PoseIndexHolder:
                 index = self.archive.open_pose_index(mapped=True)
                 if index.factory == "Flat":
                     index.embeddings()   # what every exact scan reads: once, here
+                    index.read_as(DEFAULT_FOOTING)   # and what phrase queries compare
                 self._index, self._stamp = index, stamp
                 self.openings += 1
             return self._index

@@ -58,6 +58,10 @@ def query_phrase(ctx: typer.Context,
                                              help="paths: uniform tempo along each hit; band: "
                                                   "each step's tempo free within the range "
                                                   "(timing that varies, as people repeat)."),
+                 footing: str = typer.Option("local", "--footing", metavar="NAME",
+                                             help="local: each limb in the frame of the part "
+                                                  "it hangs from (trunk frames levelled); "
+                                                  "heading: the poses as the index stores them."),
                  exact: Optional[bool] = typer.Option(None, "--exact/--approximate",
                                                       help="Default: exact on flat indexes."),
                  json: bool = typer.Option(False, "--json", help="Print JSON.")):
@@ -70,7 +74,7 @@ def query_phrase(ctx: typer.Context,
             s, e = _frames(start, end, from_s, to_s, fps)
             hits = phrase_query(archive, clip, s, e, reflected=reflected, reversed=reversed_,
                                 tempo=parse_tempo(tempo), top=top, exact=exact, max_deg=max_deg,
-                                variant=variant)
+                                variant=variant, footing=footing)
         rows = [h.to_dict() for h in hits]
         if json:
             print_json({"hits": rows})
