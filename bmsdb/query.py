@@ -73,6 +73,10 @@ APPROX_ANCHORS = 8
 APPROX_NEIGHBOURS = 400
 #: approximate mode keeps paths whose anchor estimate is within this factor of the limit
 APPROX_SLACK = 1.1
+#: an approximate search whose candidate clips hold more than this fraction of the
+#: index reads the whole index with the phrase's footing once, and keeps it (the
+#: same values either way: the reading is frame by frame)
+READ_ALL = 0.25
 #: lowest bounds kept per tempo before verification (the scan widens if they do not settle it)
 HEAD_PER_TOP = 512
 MIN_HEAD = 8192
@@ -433,7 +437,7 @@ def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[
             rows = _candidate_rows(stored_samples, index, sample_rows)
             if rows.size == 0:
                 return []
-            if phrase.footing == "heading" or rows.size > index.states.shape[0] // 4:
+            if phrase.footing == "heading" or rows.size > READ_ALL * index.states.shape[0]:
                 states = index.read_as(phrase.footing)   # most rows: read all once, and keep
             else:
                 states = _ReadRows(index, phrase.footing, rows)

@@ -244,7 +244,8 @@ def test_exact_mode_read_locally_equals_the_brute_force_scan(tmp_path, planted):
         assert fast == slow and len(fast) == 12, (variant, reflected, reversed_)
 
 
-def test_planted_mirrors_read_locally_stay_exact(tmp_path, planted):
+def test_planted_mirrors_read_locally_stay_exact(tmp_path, planted, monkeypatch):
+    import bmsdb.query as query
     """Mirrored copies at 0.8x, 1x, 1.25x: near 0 on the local reading too (what
     is left is the index's ~30 Hz rows falling between the samples), found first,
     in place; approximately too (an IVF index, candidate clips read
@@ -260,7 +261,13 @@ def test_planted_mirrors_read_locally_stay_exact(tmp_path, planted):
         assert abs(h.start - lo) <= 3 and abs(h.end - hi) <= 4 and h.distance_deg < 6
     ivf, _ = footing_index(tmp_path / "ivf", clips, factory="IVF16,Flat")
     ivf.nprobe = 4
-    assert {"m1", "m2", "m3"} <= {h.clip for h in search_phrase(phrase, ivf, exact=False)}
+    approx = []
+    for read_all in (1.0, 0.0):     # candidate clips' rows read alone, or the whole index
+        monkeypatch.setattr(query, "READ_ALL", read_all)
+        approx.append([h.to_dict() for h in search_phrase(phrase, ivf, exact=False)])
+        ivf._read = None
+    assert approx[0] == approx[1]
+    assert {"m1", "m2", "m3"} <= {h["clip"] for h in approx[0]}
 
 
 def test_the_local_reading_needs_the_footing(tmp_path, planted):

@@ -152,6 +152,11 @@ def test_cli_query_and_index_commands(archive, tmp_path):
     assert hits and set(hits[0]) == {"clip", "start", "end", "score", "distance_deg",
                                      "reflected", "reversed", "tempo"}
     assert all(h["reflected"] for h in hits)
+    stored = run("query", "phrase", "07_01", "--from", "0.2", "--to", "0.7", "--reflected",
+                 "--footing", "heading", "--json")
+    assert stored.returncode == 0 and json.loads(stored.stdout)["hits"][0]["clip"] == "07_90"
+    bad = run("query", "phrase", "07_01", "--from", "0.2", "--to", "0.7", "--footing", "sideways")
+    assert bad.returncode != 0 and "footing" in bad.stderr
     motif = json.loads(run("query", "motif", "anti_phase", "--json").stdout)
     assert {"07_01", "07_90"} <= {h["clip"] for h in motif["hits"]}
     listed = json.loads(run("ls", "--motif", "anti_phase", "--json").stdout)
