@@ -30,6 +30,7 @@ from bmsdb.compose import retime  # noqa: E402
 from bmsdb.index import PoseIndex, choose_factory  # noqa: E402
 from bmsdb.kinematics import mirror_permutation  # noqa: E402
 from bmsdb.motifs import analysis_frames  # noqa: E402
+from bmsdb.poses import POSE_SLOTS, SLOT_TWINS, pose_states  # noqa: E402
 from bmsdb.query import make_phrase, search_phrase  # noqa: E402
 from bmsdb.spectra.metrics import embed  # noqa: E402
 
@@ -47,19 +48,26 @@ def variants(clip, rng):
         yield noisy
 
 
-def build_archive(cmu: Path, target_frames: int, rng):
+def build_archive(cmu: Path, target_frames: int, rng, footing: str = "heading"):
+    """``footing`` heading: joint rotations (paper joints, heading-free); local: the
+    pose index's own states (bmsdb.poses), read locally as ``query phrase`` does."""
     sheet = bmsdb.read_metadata_sheet(cmu / "cmu-mocap-index.tsv")
     sources = [bmsdb.read_clip(p, meta=sheet) for p in sorted(cmu.glob("*.amc"))]
-    names = sources[0].states()[1]
-    twins = mirror_permutation(sources[0].skeleton, names)
+    if footing == "local":
+        names, twins = POSE_SLOTS, SLOT_TWINS
+    else:
+        names = sources[0].states()[1]
+        twins = mirror_permutation(sources[0].skeleton, names)
     clips, frames, round_ = [], 0, 0
     while frames < target_frames:
         for src in sources:
             for v in variants(src, rng):
                 v.name = f"{v.name}#{round_}"
-                states, _ = v.states()
-                idx = analysis_frames(v.frames, v.fps, 30.0)
-                clips.append((v.name, v.fps, v.frames, states[idx].astype(np.float32)))
+                if footing == "local":
+                    sampled = pose_states(v)
+                else:
+                    sampled = v.states()[0][analysis_frames(v.frames, v.fps, 30.0)]
+                clips.append((v.name, v.fps, v.frames, sampled.astype(np.float32)))
                 frames += v.frames
         round_ += 1
     return clips, frames, names, twins
@@ -76,11 +84,14 @@ def main():
     parser.add_argument("--queries", type=int, default=40)
     parser.add_argument("--anchor-queries", type=int, default=3)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--footing", choices=("heading", "local"), default="heading",
+                        help="heading: joint rotations; local: the pose index's footing "
+                             "read locally (the default of query phrase)")
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
 
     t = time.perf_counter()
-    clips, frames, names, twins = build_archive(Path(args.cmu), args.frames, rng)
+    clips, frames, names, twins = build_archive(Path(args.cmu), args.frames, rng, args.footing)
     prepare = time.perf_counter() - t
     vectors = sum(c[3].shape[0] for c in clips)
     print(f"archive: {len(clips)} clips, {frames:,} frames ({frames / 120 / 3600:.2f} h at 120 fps), "
@@ -115,7 +126,8 @@ def main():
     exact_t, approx_t, recalls = [], [], []
     for clip_id, states, s, reflected in queries:
         phrase = make_phrase(states, 30.0, s, s + 61, twins, reflected=reflected,
-                             tempo=(0.75, 1.33), top=10, own_clip=clip_id)
+                             tempo=(0.75, 1.33), top=10, own_clip=clip_id,
+                             footing=args.footing)
         phrase = _own_frames_in_source(phrase, index, clip_id, s)
         t = time.perf_counter()
         exact = search_phrase(phrase, index, exact=True)

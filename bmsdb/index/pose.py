@@ -173,10 +173,14 @@ class PoseIndex:
         if self.joint_names != POSE_SLOTS:
             raise ParameterError(f"the {footing!r} footing reads the poses of bmsdb.poses; this "
                                  "index holds other joints (read it with footing 'heading')")
-        if rows is not None:
-            return read_footing(np.asarray(self.states[rows], np.float32), footing)
         kept = getattr(self, "_read", None)
-        if kept is None or kept[0] != footing or kept[1].shape[0] != self.states.shape[0]:
+        if kept is not None and (kept[0] != footing or kept[1].shape[0] != self.states.shape[0]):
+            kept = None
+        if rows is not None:  # the kept reading when there is one (a server's, once warm)
+            if kept is not None:
+                return kept[1][rows]
+            return read_footing(np.asarray(self.states[rows], np.float32), footing)
+        if kept is None:
             kept = self._read = (footing, read_footing(np.asarray(self.states, np.float32), footing))
         return kept[1]
 
