@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 
 import bmsdb
-from bmsdb.io.amc import (FAST_SCAN_MIN_BYTES, _fast_body, _parse_header, channel_layout,
-                          parse_amc, read_amc)
+from bmsdb.io.amc import (_fast_body, _parse_header, _plain_body, _regular_body,
+                          channel_layout, parse_amc)
 from conftest import FIXTURES, ROOT
 
 #: What none of the three commands may import, and what --help and ls may not either.
@@ -141,18 +141,40 @@ def test_schema_check_without_alembic_agrees_with_alembic(tmp_path):
 
 
 @pytest.mark.parametrize("path", sorted(FIXTURES.glob("*.amc")), ids=lambda p: p.stem)
-def test_a_file_read_by_either_path_gives_the_same_motion(path):
+def test_a_file_read_by_any_path_gives_the_same_motion(path):
+    """The compiled scan, the regular-body reader (what a small file takes when
+    numba is not loaded: ``bmsdb info``) and the plain parser read the same bits."""
     data = path.read_bytes()
     skeleton = bmsdb.read_asf(bmsdb.find_asf(path))
-    assert len(data) < FAST_SCAN_MIN_BYTES   # so read_amc takes the plain path
-    _, offset, line = _parse_header(data, str(path))   # and the compiled scan reads it all
-    assert _fast_body(data, offset, line, channel_layout(skeleton), str(path)) is not None
-    plain, fast = read_amc(path, skeleton), parse_amc(data, skeleton, path=str(path), fast=True)
-    assert plain.values.dtype == fast.values.dtype and plain.values.shape == fast.values.shape
-    assert plain.values.tobytes() == fast.values.tobytes()
-    assert (plain.first_frame, plain.angle_unit, plain.layout) == \
-        (fast.first_frame, fast.angle_unit, fast.layout)
-    np.testing.assert_array_equal(plain.values, parse_amc(data, skeleton, fast=False).values)
+    layout = channel_layout(skeleton)
+    _, offset, line = _parse_header(data, str(path))
+    text = data[offset:].decode("utf-8")
+    fast = _fast_body(data, offset, line, layout, str(path))
+    regular = _regular_body(text, layout)
+    plain = _plain_body(text, line, layout, skeleton, str(path))
+    assert fast is not None and regular is not None   # every bundled file is regular
+    for values, first in (fast, regular):
+        assert values.dtype == plain[0].dtype and values.shape == plain[0].shape
+        assert values.tobytes() == plain[0].tobytes() and first == plain[1]
+    motion = parse_amc(data, skeleton, fast=False)
+    assert motion.values.tobytes() == plain[0].tobytes() and motion.layout == layout
+
+
+@pytest.mark.parametrize("edit", [
+    lambda t: t.replace("\nlfemur", "\nlfemur_", 1),          # a bone it does not know
+    lambda t: t.replace("\n2\n", "\n3\n", 1),                # frames out of sequence
+    lambda t: t.replace("\nroot ", "\nroot 1 ", 1),            # a value too many
+    lambda t: t.replace("\nroot ", "\nroot nan ", 1),          # not finite
+    lambda t: t[: t.rindex("\nrtoes")],                       # the last frame cut short
+    lambda t: t.replace("\nrtoes", "\nrtoes_a", 1) + "",       # irregular order
+], ids=["unknown bone", "sequence", "count", "nan", "truncated", "irregular"])
+def test_a_body_that_is_not_regular_is_left_to_the_plain_parser(edit):
+    path = FIXTURES / "07_01.amc"
+    skeleton = bmsdb.read_asf(bmsdb.find_asf(path))
+    data = path.read_bytes()
+    _, offset, line = _parse_header(data, str(path))
+    text = edit(data[offset:].decode("utf-8"))
+    assert _regular_body(text, channel_layout(skeleton)) is None
 
 
 # ---- progress on stderr ---------------------------------------------------------------

@@ -58,7 +58,7 @@ def parse_amc(data: bytes | str, skeleton: Skeleton, path: str = "<amc>",
     motion = _fast_body(data, body_offset, body_line, layout, path) if fast else None
     if motion is None:
         text = decode_text(data[body_offset:], path, "AMC", AmcError)
-        motion = _plain_body(text, body_line, layout, skeleton, path)
+        motion = _regular_body(text, layout) or _plain_body(text, body_line, layout, skeleton, path)
     values, first = motion
     extras = {"comments": header["comments"]}
     if header["asf"]:
@@ -166,6 +166,43 @@ def _fast_body(data: bytes, offset: int, first_line: int, layout, path):
 
 
 # ---- the plain path ----------------------------------------------------------
+def _regular_body(text: str, layout):
+    """The body when it is regular, as every file CMU wrote is: each frame
+    numbered in sequence, then the same bones in the same order, each with its
+    count of finite numbers. Read with one split per line and one conversion
+    per bone, a few times faster than the plain parser; None when the body is
+    not regular (the plain parser then reads it, or names the line at fault)."""
+    rows = [line.split(None, 1) for line in text.splitlines() if not line.isspace() and line]
+    if not rows or len(rows[0]) != 1 or not rows[0][0].isdigit():
+        return None
+    k = next((i for i, r in enumerate(rows[1:], start=1) if r[0][:1].isdigit()), len(rows))
+    bones = [r[0] for r in rows[1:k]]
+    dofs = dict(layout)
+    if len(rows) % k or sorted(bones) != sorted(dofs) or len(set(bones)) != len(bones):
+        return None
+    n = len(rows) // k
+    first = int(rows[0][0])
+    if [r[0] for r in rows[0::k]] != [str(first + f) for f in range(n)] \
+            or any(len(r) != 1 for r in rows[0::k]):
+        return None
+    columns = {}
+    for j, bone in enumerate(bones, start=1):
+        these = rows[j::k]
+        if any(r[0] != bone or len(r) != 2 for r in these):
+            return None
+        try:
+            values = np.array(" ".join(r[1] for r in these).split(), dtype=np.float64)
+        except ValueError:
+            return None
+        if values.size != n * len(dofs[bone]):
+            return None
+        columns[bone] = values.reshape(n, len(dofs[bone]))
+    values = np.concatenate([columns[name] for name, _ in layout], axis=1)
+    if not np.all(np.isfinite(values)):
+        return None
+    return values, first
+
+
 def _plain_body(text: str, first_line: int, layout, skeleton: Skeleton, path: str):
     dofs = dict(layout)
     order = [name for name, _ in layout]
