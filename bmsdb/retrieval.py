@@ -4,6 +4,7 @@ it for what they read."""
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 
 import numpy as np
 
@@ -41,12 +42,16 @@ def phrase_query(archive, clip: str, start: int, end: int, *, reflected=False, r
     with archive.catalogue.session() as session:
         row = archive.catalogue.clip_by_name(session, clip)
         own = None if row is None else row.id
+    first = 0
     if states is None or own is None:
         source = archive.load_clip(clip) if own is not None else load_clip(clip, fps=fps)
+        if 0 <= start < end <= source.frames:  # the phrase's frames only: poses are per frame
+            source, first = source.slice(start, end), start
         states = (direction_states(source), source.fps)
-    phrase = make_phrase(states[0], states[1], start, end, index.twins, reflected=reflected,
-                         reversed=reversed, tempo=tempo, max_deg=max_deg, top=top, own_clip=own,
-                         variant=variant, spacing=spacing, footing=footing)
+    phrase = make_phrase(states[0], states[1], start - first, end - first, index.twins,
+                         reflected=reflected, reversed=reversed, tempo=tempo, max_deg=max_deg,
+                         top=top, own_clip=own, variant=variant, spacing=spacing, footing=footing)
+    phrase = replace(phrase, own_frames=(start, end))
     return search_phrase(phrase, index, exact=index.factory == "Flat" if exact is None else exact)
 
 
