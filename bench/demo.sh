@@ -82,3 +82,8 @@ echo "(the run 09_06 meets the walk at 31° at best, over the 15° threshold: pr
 "$BIN/bmsdb" graph walk "$OUT/walk-graph.json" --seconds 30 --seed 7 -o "$OUT/graph-walk.amc"
 "$BIN/bmsdb" info "$OUT/graph-walk.amc"
 echo "a 30 s walk synthesized from the graph: $OUT/graph-walk.amc (skeleton $OUT/graph-walk.asf)"
+
+echo "== a motion graph across rigs: CMU 07_01 (Acclaim) and 002_01 (iClone BVH), retargeted onto the first =="
+"$BIN/bmsdb" graph build fixtures/cmu/07_01.amc fixtures/bvh/002_01.bvh -o "$OUT/across-rigs.json"
+"$BIN/bmsdb" graph walk "$OUT/across-rigs.json" --seconds 20 --seed 1 -o "$OUT/across-rigs.amc"
+echo "a 20 s walk through both rigs' clips, on CMU's rig: $OUT/across-rigs.amc"
