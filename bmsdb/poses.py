@@ -95,21 +95,28 @@ def _swing(c: np.ndarray, d: np.ndarray) -> np.ndarray:
     q = np.concatenate([w[:, None], v], axis=1)
     flat = w < 1e-9
     if np.any(flat):
-        axis = np.cross(c, [1.0, 0, 0]) if abs(c[0]) < 0.9 else np.cross(c, [0, 1.0, 0])
-        q[flat] = np.concatenate([[0.0], axis / np.linalg.norm(axis)])
+        q[flat] = np.concatenate([[0.0], _half_turn_axis(c)])
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
+def _half_turn_axis(c: np.ndarray) -> np.ndarray:
+    """The unit axis (3,) a half turn away from unit c (3,) turns about: square to
+    c, in the sagittal plane where possible so the mirror keeps it."""
+    axis = np.cross(c, [1.0, 0, 0]) if abs(c[0]) < 0.9 else np.cross(c, [0, 1.0, 0])
+    return axis / np.linalg.norm(axis)
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    """Vectors (..., 3) scaled to length 1 (zero ones left as they are)."""
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     return v / np.where(n > 1e-12, n, 1.0)
 
 
-def _frame(left: np.ndarray, up: np.ndarray) -> np.ndarray:
+def body_frame(left: np.ndarray, up: np.ndarray) -> np.ndarray:
     """Rotation matrices (N, 3, 3) with columns left, up, forward from two
-    directions (up orthogonalised to left)."""
-    left = _unit(left)
-    up = _unit(up - np.sum(up * left, axis=1, keepdims=True) * left)
+    directions (N, 3) (up orthogonalised to left)."""
+    left = unit(left)
+    up = unit(up - np.sum(up * left, axis=1, keepdims=True) * left)
     return np.stack([left, up, np.cross(left, up)], axis=-1)
 
 
@@ -128,17 +135,17 @@ def direction_states(clip) -> np.ndarray:
     out[..., 0] = 1.0
     if not have("left_hip", "right_hip", "root", "chest"):
         return out
-    pelvis = _frame(at("left_hip") - at("right_hip"), at("chest") - at("root"))
+    pelvis = body_frame(at("left_hip") - at("right_hip"), at("chest") - at("root"))
     q_pelvis = matrix_to_quaternion(pelvis)
     heading = heading_twist(q_pelvis)
     out[:, 0] = canonical_sign(remove_heading(q_pelvis))
     to_body = quaternion_to_matrix(quaternion_conjugate(heading))  # world -> heading frame
     if have("left_shoulder", "right_shoulder", "neck"):
-        chest = _frame(at("left_shoulder") - at("right_shoulder"), at("neck") - at("chest"))
+        chest = body_frame(at("left_shoulder") - at("right_shoulder"), at("neck") - at("chest"))
         out[:, 1] = canonical_sign(matrix_to_quaternion(to_body @ chest))
     for k, (slot, a, b) in enumerate(_SEGMENTS, start=2):
         if have(a, b):
-            d = _unit(np.einsum("nij,nj->ni", to_body, at(b) - at(a)))
+            d = unit(np.einsum("nij,nj->ni", to_body, at(b) - at(a)))
             out[:, k] = canonical_sign(_swing(_rest_direction(slot), d))
     return out
 
@@ -162,10 +169,7 @@ def _local_plan():
             parent.append(POSE_SLOTS.index(up if up in ("pelvis", "chest") else side + up))
             r = _rest_direction(side + kind)
             rest.append(r)
-            # as _swing: opposite directions turn about an axis in the sagittal
-            # plane where possible, so the mirror keeps it
-            axis = np.cross(r, [1.0, 0, 0]) if abs(r[0]) < 0.9 else np.cross(r, [0, 1.0, 0])
-            flat.append(axis / np.linalg.norm(axis))
+            flat.append(_half_turn_axis(r))   # as _swing
     level = np.array([POSE_SLOTS.index("pelvis"), POSE_SLOTS.index("chest")], np.intp)
     return (level, np.array(order, np.intp), np.array(parent, np.intp),
             np.array(rest, np.float64), np.array(flat, np.float64))

@@ -32,9 +32,10 @@ import numpy as np
 
 from .clip import Clip
 from .errors import SkeletonError
-from .kinematics import (channel_layout, channel_values, forward_kinematics, joint_centres,
-                         local_quaternions)
+from .kinematics import (channel_layout, channel_values, forward_kinematics, global_rotations,
+                         joint_centres, local_quaternions)
 from .motion import Motion
+from .poses import body_frame, unit
 from .rotations import (axis_rotation_matrix, matrix_to_euler, matrix_to_quaternion,
                         quaternion_to_matrix)
 from .skeleton import Skeleton
@@ -78,9 +79,10 @@ def retarget(clip: Clip, target: Skeleton, fps: float | None = None, name: str |
                                 "rig file (--rig) to retarget", clip=clip.name)
     fps = float(fps or clip.fps)
     centres = _resampled(_role_centres(clip.skeleton, clip.positions), clip.fps, fps)
-    local = _target_rotations(target, centres, _rest_centres(clip.skeleton))
+    source_rest, target_rest = _rest_centres(clip.skeleton), _rest_centres(target)
+    local = _target_rotations(target, centres, target_rest, source_rest)
     offsets = np.broadcast_to(target.offsets, local.shape[:2] + (3,)).copy()
-    offsets[:, 0] = _root_path(clip.skeleton, target, centres)
+    offsets[:, 0] = _root_path(centres, target_rest, source_rest)
     layout = channel_layout(target)
     values = channel_values(target, matrix_to_quaternion(local), offsets, layout, "deg")
     return Clip(name or clip.name, target, Motion(values=values, layout=layout, angle_unit="deg"),
@@ -106,16 +108,16 @@ def _resampled(centres: dict[str, np.ndarray], rate: float, fps: float) -> dict[
     return {role: c[lo] * (1 - w) + c[hi] * w for role, c in centres.items()}
 
 
-def _root_path(source: Skeleton, target: Skeleton, centres: dict[str, np.ndarray]) -> np.ndarray:
+def _root_path(centres, target_rest, source_rest) -> np.ndarray:
     """The target file root's position (M, 3): the source's root centre scaled by
     the ratio of leg lengths, less the target's rest offset from its file root
     (at the origin) to its root role."""
-    scale = _leg_length(target) / _leg_length(source)
-    return scale * centres["root"] - _rest_centres(target)["root"]
+    scale = _leg_length(target_rest) / _leg_length(source_rest)
+    return scale * centres["root"] - target_rest["root"]
 
 
-def _leg_length(skeleton: Skeleton) -> float:
-    rest = _rest_centres(skeleton)
+def _leg_length(rest: dict[str, np.ndarray]) -> float:
+    """Hip to knee to ankle at rest, both sides' mean (else the rest pose's height)."""
     legs = [np.linalg.norm(rest[f"{s}_hip"] - rest[f"{s}_knee"])
             + np.linalg.norm(rest[f"{s}_knee"] - rest[f"{s}_ankle"])
             for s in ("left", "right") if all(f"{s}_{r}" in rest for r in ("hip", "knee", "ankle"))]
@@ -126,27 +128,25 @@ def _leg_length(skeleton: Skeleton) -> float:
 
 def _rest_centres(skeleton: Skeleton) -> dict[str, np.ndarray]:
     """{role: (3,)} at the rest (zero) pose, in the model's Y-up world."""
-    local = _rest_local(skeleton)
-    positions = forward_kinematics(skeleton, matrix_to_quaternion(local[None]),
-                                   np.zeros((1, 3)))
+    positions = forward_kinematics(skeleton, _rest_quaternions(skeleton)[None], np.zeros((1, 3)))
     return {r: c[0] for r, c in _role_centres(skeleton, positions).items()}
 
 
-def _rest_local(skeleton: Skeleton) -> np.ndarray:
-    """(J, 3, 3) the rotations of the zero pose (the root's turns a Z-up rig Y-up)."""
+def _rest_quaternions(skeleton: Skeleton) -> np.ndarray:
+    """(J, 4) the rotations of the zero pose (the root's turns a Z-up rig Y-up)."""
     layout = channel_layout(skeleton)
     zeros = np.zeros((1, sum(len(d) for _, d in layout)))
-    return quaternion_to_matrix(local_quaternions(skeleton, zeros, layout)[0])
+    return local_quaternions(skeleton, zeros, layout)[0]
 
 
 # ---- the target ---------------------------------------------------------------------
 def _target_rotations(target: Skeleton, centres: dict[str, np.ndarray],
-                      source_rest: dict[str, np.ndarray]) -> np.ndarray:
+                      rest: dict[str, np.ndarray], source_rest: dict[str, np.ndarray]) -> np.ndarray:
     """(M, J, 3, 3) parent-relative rotations of the target, root first."""
     m = len(centres["root"])
-    rest_local = _rest_local(target)
-    rest = _rest_centres(target)
-    rest_world = _world(target, np.broadcast_to(rest_local, (1,) + rest_local.shape))[0]
+    rest_q = _rest_quaternions(target)
+    rest_local = quaternion_to_matrix(rest_q)
+    rest_world = global_rotations(target, rest_q[None])[0]
     aims = _aims(target, centres, rest, rest_world, source_rest)
     hinge_below = _hinges_below(target)
     local = np.broadcast_to(rest_local, (m,) + rest_local.shape).copy()
@@ -163,7 +163,7 @@ def _target_rotations(target: Skeleton, centres: dict[str, np.ndarray],
             _, rest_vector, direction = aim
             wanted = _swing(default @ rest_vector, direction) @ default
             if k in hinge_below:
-                wanted = _turn_to_plane(wanted, direction, *hinge_below[k], aims, world)
+                wanted = _turn_to_plane(wanted, direction, *hinge_below[k], aims)
         local[:, k] = _restricted(target, k, np.swapaxes(parent, 1, 2) @ wanted)
         world[:, k] = parent @ local[:, k]
     return local
@@ -181,14 +181,14 @@ def _aims(target, centres, rest, rest_world, source_rest) -> dict:
         high = next((u for u in ups if apart(low, u)), None)
         if high is not None and role in target.roles and apart(left, right):
             k = target.index[target.roles[role]]
-            source = _frame(centres[left] - centres[right], centres[high] - centres[low])
-            at_rest = _frame((rest[left] - rest[right])[None], (rest[high] - rest[low])[None])[0]
+            source = body_frame(centres[left] - centres[right], centres[high] - centres[low])
+            at_rest = body_frame((rest[left] - rest[right])[None], (rest[high] - rest[low])[None])[0]
             aims.setdefault(k, ("frame", source @ at_rest.T @ rest_world[k]))
     for role, towards in SEGMENTS:
         if role in target.roles and apart(role, towards):
             k = target.index[target.roles[role]]
-            vector = rest_world[k].T @ _unit(rest[towards] - rest[role])
-            aims.setdefault(k, ("segment", vector, _unit(centres[towards] - centres[role])))
+            vector = rest_world[k].T @ unit(rest[towards] - rest[role])
+            aims.setdefault(k, ("segment", vector, unit(centres[towards] - centres[role])))
     return aims
 
 
@@ -208,7 +208,7 @@ def _hinges_below(target: Skeleton) -> dict[int, tuple[int, np.ndarray]]:
     return out
 
 
-def _turn_to_plane(upper, direction, lower_joint, axis, aims, world) -> np.ndarray:
+def _turn_to_plane(upper, direction, lower_joint, axis, aims) -> np.ndarray:
     """``upper`` turned about its segment ``direction`` so that the hinge axis below
     it (carried by ``upper``) stands square to the plane of the two segments."""
     below = aims.get(lower_joint)
@@ -216,9 +216,9 @@ def _turn_to_plane(upper, direction, lower_joint, axis, aims, world) -> np.ndarr
         return upper
     normal = np.cross(direction, below[2])
     sine = np.linalg.norm(normal, axis=1)
-    normal = _unit(normal)
+    normal = unit(normal)
     hinge = upper @ axis
-    hinge = _unit(hinge - np.sum(hinge * direction, axis=1, keepdims=True) * direction)
+    hinge = unit(hinge - np.sum(hinge * direction, axis=1, keepdims=True) * direction)
     angle = np.arctan2(np.sum(direction * np.cross(hinge, normal), axis=1),
                        np.sum(hinge * normal, axis=1))
     # the hinge bends one way or the other: take the smaller turn, faded in with the bend
@@ -244,27 +244,7 @@ def _restricted(skeleton: Skeleton, k: int, local: np.ndarray) -> np.ndarray:
     return c[None] @ e @ c.T[None]
 
 
-def _world(skeleton: Skeleton, local: np.ndarray) -> np.ndarray:
-    world = np.empty_like(local)
-    world[:, 0] = local[:, 0]
-    for k in range(1, local.shape[1]):
-        world[:, k] = world[:, skeleton.parents[k]] @ local[:, k]
-    return world
-
-
 # ---- small geometry -------------------------------------------------------------------
-def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    return v / np.where(n > 1e-12, n, 1.0)
-
-
-def _frame(left: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) with columns left, up (made square to left), forward."""
-    left = _unit(left)
-    up = _unit(up - np.sum(up * left, axis=-1, keepdims=True) * left)
-    return np.stack([left, up, np.cross(left, up)], axis=-1)
-
-
 def _about(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rotations about unit axes (M, 3) by angles (M,): (M, 3, 3) (Rodrigues)."""
     x, y, z = axis[:, 0], axis[:, 1], axis[:, 2]
@@ -278,7 +258,7 @@ def _about(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
 def _swing(c: np.ndarray, d: np.ndarray) -> np.ndarray:
     """The shortest rotations taking unit vectors c (M, 3) to d (M, 3): (M, 3, 3);
     opposite ones turn half a turn about an axis square to c."""
-    c, d = _unit(c), _unit(d)
+    c, d = unit(c), unit(d)
     axis = np.cross(c, d)
     sine = np.linalg.norm(axis, axis=1)
     cosine = np.sum(c * d, axis=1)
@@ -286,4 +266,4 @@ def _swing(c: np.ndarray, d: np.ndarray) -> np.ndarray:
     if np.any(opposite):
         other = np.where(np.abs(c[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]])
         axis[opposite] = np.cross(c, other)[opposite]
-    return _about(_unit(axis), np.arctan2(sine, cosine))
+    return _about(unit(axis), np.arctan2(sine, cosine))

@@ -150,6 +150,11 @@ def test_graph_file_round_trip_records_the_clips(tmp_path, walk_graph, walks):
                                                                        "half_window": 2},
                  "clips": [], "nodes": [{"id": 0, "clip": 0, "mirrored": False, "start": 0,
                                          "end": 5}], "edges": []}), ParseError, "node 0"),
+    (json.dumps({"format": FORMAT, "version": VERSION, "parameters": {"fps": 120,
+                                                                       "half_window": 2},
+                 "clips": [{"name": "x", "fps": 120, "frames": 9,
+                            "retargeted_from": {"fps": "fast"}}], "nodes": [], "edges": []}),
+     ParseError, "malformed motion graph"),
 ])
 def test_a_file_that_is_no_graph_is_refused(tmp_path, text, error, message):
     path = tmp_path / "bad.json"

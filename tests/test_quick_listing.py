@@ -83,29 +83,32 @@ def test_a_condition_the_catalogue_refuses_is_left_to_it(archive_store, where, e
         list_clips(archive_store, where)
 
 
+def edited_copy(archive_store, folder, *statements: str):
+    """A copy of the archive whose catalogue has had these SQL statements run."""
+    shutil.copytree(archive_store, folder)
+    conn = sqlite3.connect(folder / SQLITE_NAME)
+    with conn:
+        for statement in statements:
+            conn.execute(statement)
+    conn.close()
+    return folder
+
+
 def test_an_older_catalogue_is_left_to_the_archive_which_migrates_it(archive_store, tmp_path):
-    store = tmp_path / "old"
-    shutil.copytree(archive_store, store)
-    with sqlite3.connect(store / SQLITE_NAME) as conn:
-        conn.execute("UPDATE alembic_version SET version_num = '0003'")
-    conn.close()
+    # 0004 only added tables: without them, and marked 0003, the catalogue is as a
+    # real 0003 one (alembic would otherwise create them again)
+    store = edited_copy(archive_store, tmp_path / "old",
+                        "UPDATE alembic_version SET version_num = '0003'",
+                        *(f"DROP TABLE {t}" for t in ("family_members", "families",
+                                                      "discovery_runs")))
     assert quick_path(store, []) is None
-    # 0004 only added tables, so marking the catalogue 0003 makes alembic create
-    # them again: drop them first, as a real 0003 catalogue would be
-    with sqlite3.connect(store / SQLITE_NAME) as conn:
-        for table in ("family_members", "families", "discovery_runs"):
-            conn.execute(f"DROP TABLE IF EXISTS {table}")
-    conn.close()
     assert list_clips(store, []) == full_path(archive_store, [])
     assert quick_path(store, []) is not None   # migrated to the head: quick again
 
 
 def test_another_archives_catalogue_is_refused_by_the_archive(archive_store, tmp_path):
-    store = tmp_path / "other"
-    shutil.copytree(archive_store, store)
-    with sqlite3.connect(store / SQLITE_NAME) as conn:
-        conn.execute("UPDATE archive_info SET value = 'someone-else' WHERE key = 'archive_id'")
-    conn.close()
+    store = edited_copy(archive_store, tmp_path / "other",
+                        "UPDATE archive_info SET value = 'someone-else' WHERE key = 'archive_id'")
     assert quick_path(store, []) is None
     with pytest.raises(StoreError, match="belongs to archive someone-else"):
         list_clips(store, [])
