@@ -33,7 +33,9 @@ NAN_SPELLINGS = ["nan", "NaN", "-nan", "+NAN", "inf", "-inf", "Infinity", "1e999
                  "nan(0x1)", "1.#QNAN", "1.#INF"]
 NUMBERS = ["1e308", "-1e308", "1e-400", "4.9e-324", "123456789012345678901234567890",
            "0x1p3", "1_000", "--1", "1e", ".", "+", "١٢٣", "1e+", "0e0", "-0"]
-HANG_LIMIT_S = 30   # a guard against hangs, not a speed test
+#: a guard against hangs, not a speed test: CPU seconds of this process, so that
+#: other jobs on the machine cannot trip it (a wall-clock alarm did, at load 13)
+HANG_LIMIT_S = 30
 
 
 def real_files(pattern: str) -> list[Path]:
@@ -46,14 +48,28 @@ def real_files(pattern: str) -> list[Path]:
 @contextmanager
 def no_hang(seconds: int = HANG_LIMIT_S):
     def alarm(*_):
-        raise TimeoutError(f"a reader ran for more than {seconds} s")
-    old = signal.signal(signal.SIGALRM, alarm)
-    signal.alarm(seconds)
+        raise TimeoutError(f"a reader ran for more than {seconds} CPU seconds")
+    old = signal.signal(signal.SIGPROF, alarm)
+    signal.setitimer(signal.ITIMER_PROF, seconds)
     try:
         yield
     finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, old)
+        signal.setitimer(signal.ITIMER_PROF, 0)
+        signal.signal(signal.SIGPROF, old)
+
+
+@contextmanager
+def traced_peak():
+    """Peak traced bytes of the block, as a one-element list filled on exit; tracing
+    always stops, so a failing case cannot leave the rest of the worker's tests
+    running traced (tens of times slower)."""
+    peak = [0]
+    tracemalloc.start()
+    try:
+        yield peak
+    finally:
+        peak[0] = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
 
 
 def read_or_refuse(kind: str, data: bytes, skeleton=None):
@@ -269,10 +285,9 @@ def test_pathological_bvh_inputs_are_refused_quickly_and_in_bounded_memory():
         "30,000 nested joints, never closed": deep,
     }
     for name, text in cases.items():
-        tracemalloc.start()
-        result = read_or_refuse("bvh", text.encode())
-        peak = tracemalloc.get_traced_memory()[1]
-        tracemalloc.stop()
+        with traced_peak() as traced:
+            result = read_or_refuse("bvh", text.encode())
+        peak = traced[0]
         assert isinstance(result, BmsdbError), name
         assert peak < 40 * len(text) + 50_000_000, (name, peak, len(text))
     closed = deep + "}\n" * 30_001 + "MOTION\nFrames: 0\nFrame Time: 1\n"
@@ -294,10 +309,9 @@ def test_pathological_inputs_are_refused_quickly_and_in_bounded_memory():
         "endless asf line": ("asf", (":version " + "x" * 5_000_000 + "\n").encode()),
     }
     for name, (kind, data) in cases.items():
-        tracemalloc.start()
-        result = read_or_refuse(kind, data, skeleton)
-        peak = tracemalloc.get_traced_memory()[1]
-        tracemalloc.stop()
+        with traced_peak() as traced:
+            result = read_or_refuse(kind, data, skeleton)
+        peak = traced[0]
         assert isinstance(result, BmsdbError), name
         assert peak < 40 * len(data) + 50_000_000, (name, peak, len(data))
 

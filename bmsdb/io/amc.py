@@ -175,9 +175,13 @@ def _regular_body(text: str, layout):
     rows = [line.split(None, 1) for line in text.splitlines() if not line.isspace() and line]
     if not rows or len(rows[0]) != 1 or not rows[0][0].isdigit():
         return None
-    k = next((i for i, r in enumerate(rows[1:], start=1) if r[0][:1].isdigit()), len(rows))
-    bones = [r[0] for r in rows[1:k]]
     dofs = dict(layout)
+    # a regular frame holds one line per bone: look no further than that for the next frame
+    k = next((i for i, r in enumerate(rows[1:len(dofs) + 2], start=1) if r[0][:1].isdigit()),
+             len(rows) if len(rows) <= len(dofs) + 1 else None)   # one frame: all of it
+    if k is None:
+        return None
+    bones = [r[0] for r in rows[1:k]]
     if len(rows) % k or sorted(bones) != sorted(dofs) or len(set(bones)) != len(bones):
         return None
     n = len(rows) // k
