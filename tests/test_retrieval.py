@@ -13,6 +13,7 @@ from bmsdb.errors import ParameterError, StoreError
 from bmsdb.index import PoseIndex, split_id
 from bmsdb.retrieval import clips_with_motif, like_query, motif_query, phrase_query
 from bmsdb.store.models import Descriptor, MotifLabel, Segment
+from bmsdb_cli.main import main
 from conftest import FIXTURES
 from test_archive_support import BMSDB, SHEET, db_url, pg_url  # noqa: F401
 
@@ -140,11 +141,20 @@ def test_index_life_cycle(archive):
     assert fresh["clips"] == 3 and not fresh["stale"]
 
 
-def test_cli_query_and_index_commands(archive, tmp_path):
+def test_cli_query_and_index_commands(archive, tmp_path, db_url, capsys):  # noqa: F811
+    """As processes on SQLite; on PostgreSQL the same commands run in this process
+    (the catalogue differs, the process around the command does not, and each
+    process start costs more than a second of imports)."""
     store = str(archive.root)
 
     def run(*args):
-        return subprocess.run(BMSDB + ["--store", store, *args], capture_output=True, text=True)
+        argv = ["--store", store, *args]
+        if db_url is None:
+            return subprocess.run(BMSDB + argv, capture_output=True, text=True)
+        capsys.readouterr()
+        code = main(argv)
+        out, err = capsys.readouterr()
+        return subprocess.CompletedProcess(argv, code, out, err)
 
     done = run("query", "phrase", "07_01", "--from", "0.2", "--to", "0.7", "--reflected", "--json")
     assert done.returncode == 0, done.stderr
