@@ -17,6 +17,9 @@ from test_archive_support import pg_url  # noqa: F401  (the fixture)
 from test_crash_survival import BMSDB, _References, assert_whole, make_variants
 
 REFUSED = "another bmsdb process is writing this archive"
+#: ``index rebuild`` runs started beside the writers, one after another (each is
+#: a process of several CPU-seconds; more of them only slow the writers down)
+MAX_REBUILDS = 3
 
 
 def start(store: Path, *args) -> subprocess.Popen:
@@ -82,6 +85,7 @@ def run_writers(store: Path, batches: list[list[Path]], readers: Readers,
     pending = {k: start(store, "ingest", *batch, "--json") for k, batch in enumerate(batches)}
     rebuild = start(store, "index", "rebuild", "--json") if rebuilds else None
     refused = {k: 0 for k in pending}
+    rebuilds_run = 0
     waiting: list[int] = []
     reports = {}
     deadline = time.monotonic() + deadline_s
@@ -105,12 +109,14 @@ def run_writers(store: Path, batches: list[list[Path]], readers: Readers,
             if rebuild is not None and rebuild.poll() is not None:
                 code, _, err = finish(rebuild)
                 assert code == 0, err
-                rebuild = start(store, "index", "rebuild", "--json") if pending or waiting else None
+                rebuilds_run += 1
+                again = (pending or waiting) and rebuilds_run < MAX_REBUILDS
+                rebuild = start(store, "index", "rebuild", "--json") if again else None
             time.sleep(0.05)
         if rebuild is not None:
             assert finish(rebuild)[0] == 0
     readers.close()
-    return {"reports": reports, "refused": refused}
+    return {"reports": reports, "refused": refused, "rebuilds": rebuilds_run}
 
 
 def _check_landed(store: Path, expected: set[str], ingested: list[str], references) -> None:
@@ -136,7 +142,7 @@ def test_two_ingests_at_once_into_one_sqlite_archive(tmp_path):
     readers = Readers(store, phrase_clip=first.stem)
     result = run_writers(store, batches, readers)
     print(f"sqlite: refused {result['refused']}, reader counts {readers.counts[:3]}..."
-          f"{readers.counts[-3:]}, CLI reads {readers.cli_runs}")
+          f"{readers.counts[-3:]}, CLI reads {readers.cli_runs}, rebuilds {result['rebuilds']}")
     _check_landed(store, {p.stem for p in variants}, _ingested(result) + [first.stem], references)
     skipped = [s["clip"] for r in result["reports"].values() for s in r["skipped"]]
     assert skipped == [shared.stem]
@@ -155,7 +161,7 @@ def test_four_ingests_into_one_postgresql_catalogue(tmp_path, pg_url):  # noqa: 
     readers = Readers(store, phrase_clip=variants[0].stem)
     result = run_writers(store, batches, readers)
     print(f"postgresql: refused {result['refused']}, reader counts {readers.counts[:3]}..."
-          f"{readers.counts[-3:]}, CLI reads {readers.cli_runs}")
+          f"{readers.counts[-3:]}, CLI reads {readers.cli_runs}, rebuilds {result['rebuilds']}")
     _check_landed(store, {p.stem for p in variants}, _ingested(result) + [variants[0].stem],
                   references)
     assert readers.counts == sorted(readers.counts) and readers.counts[-1] == len(variants)
