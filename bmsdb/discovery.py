@@ -21,44 +21,69 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .errors import ParameterError, StoreError
-from .families import MatchTable, form_families
+from .families import MatchTable, form_families, refine_families
 from .motifs import analysis_frames
 from .poses import ANALYSIS_FPS
 from .query import parse_tempo, tempo_grid
-from .recurrence import (RELATION_NAMES, RecurrenceParams, pair_matches, relation_name,
-                         summarise_clip)
+from .recurrence import (RELATION_NAMES, RecurrenceParams, pair_matches, pruning_basis,
+                         relation_name, summarise_clip)
 from .spectra.metrics import equivalent_angle
 from .store import family_rows, match_file
 
 #: blocks per worker: enough that a slow block does not leave the others idle
 BLOCKS_PER_WORKER = 4
 
+#: the rate windows are matched at by default (Hz): a quarter of the window pairs
+#: of 30 Hz, half as long paths and about half the tempos; members' bounds are then
+#: set at 30 Hz (:func:`bmsdb.families.refine_families`)
+DEFAULT_RATE = 15.0
+
 
 @dataclass(frozen=True)
 class DiscoveryParams:
-    """What ``bmsdb discover`` looks for (its options)."""
+    """What ``bmsdb discover`` looks for (its options). ``rate``: windows are matched
+    on every (30 Hz / rate)-th row of the pose index (the match table's rows are
+    at this rate); the families' members are then set at the full 30 Hz."""
 
     relations: tuple[str, ...] = RELATION_NAMES
     tempo: tuple[float, float] = (0.8, 1.25)
     min_length: float = 1.0
     max_deg: float = 15.0
+    rate: float = DEFAULT_RATE
 
     def __post_init__(self):
         if not (0.2 <= self.min_length <= 30):
             raise ParameterError(f"minimum length must be between 0.2 and 30 seconds, got {self.min_length}")
+        step = ANALYSIS_FPS / self.rate if self.rate > 0 else 0.0
+        if not (step >= 1 and abs(step - round(step)) < 1e-9):
+            raise ParameterError(f"the matching rate must be {ANALYSIS_FPS:g} Hz divided by a whole "
+                                 f"number (30, 15, 10, ...), got {self.rate:g}")
         self.recurrence()   # checks the rest
+
+    @property
+    def step(self) -> int:
+        """Pose-index rows from one matched row to the next."""
+        return int(round(ANALYSIS_FPS / self.rate))
+
+    @property
+    def full_window(self) -> int:
+        """The window in pose-index rows (30 Hz), where members' bounds are set."""
+        return int(np.floor(self.min_length * ANALYSIS_FPS)) + 1
 
     @classmethod
     def from_options(cls, relations=None, tempo: str | None = None, min_length: float = 1.0,
-                     max_deg: float = 15.0) -> "DiscoveryParams":
+                     max_deg: float = 15.0, rate: float = None) -> "DiscoveryParams":
         from .recurrence import parse_relations
         rel = parse_relations(relations) if isinstance(relations, (str, type(None))) else tuple(relations)
         low_high = parse_tempo(tempo) if isinstance(tempo, str) else (tempo or (0.8, 1.25))
-        return cls(rel, (float(low_high[0]), float(low_high[1])), float(min_length), float(max_deg))
+        return cls(rel, (float(low_high[0]), float(low_high[1])), float(min_length), float(max_deg),
+                   float(DEFAULT_RATE if rate is None else rate))
 
     @classmethod
     def from_dict(cls, d: dict) -> "DiscoveryParams":
-        return cls(tuple(d["relations"]), tuple(d["tempo"]), float(d["min_length"]), float(d["max_deg"]))
+        # runs stored before the rate was a parameter (match table format 1) matched at 30 Hz
+        return cls(tuple(d["relations"]), tuple(d["tempo"]), float(d["min_length"]), float(d["max_deg"]),
+                   float(d.get("rate", ANALYSIS_FPS)))
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -66,14 +91,33 @@ class DiscoveryParams:
         return d
 
     def recurrence(self) -> RecurrenceParams:
-        window = int(np.floor(self.min_length * ANALYSIS_FPS)) + 1
-        return RecurrenceParams(window=window, tempos=tempo_grid(*self.tempo, self.min_length),
+        window = int(np.floor(self.min_length * self.rate)) + 1
+        return RecurrenceParams(window=window,
+                                tempos=tempo_grid(*self.tempo, self.min_length, rate=self.rate),
                                 relations=self.relations, max_deg=self.max_deg)
+
+    def matched_states(self, states: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+        """The rows windows are matched on: every ``step``-th pose-index row."""
+        return {c: s[::self.step] for c, s in states.items()}
+
+
+def families_of(table: MatchTable, states: dict[int, np.ndarray], twins,
+                params: DiscoveryParams, progress=None):
+    """The families of a match table found with ``params``, their members' rows at
+    the pose index's 30 Hz. states: {clip id: (N, J, 4)} at 30 Hz."""
+    rp = params.recurrence()
+    families = form_families(table, params.matched_states(states), twins, rp.window, rp.limit,
+                             progress)
+    if params.step == 1:
+        return families
+    tempo_step = rp.tempos[1] / rp.tempos[0] if len(rp.tempos) > 1 else 1.0
+    return refine_families(families, params.step, states, twins, params.full_window, rp.limit,
+                           tempo_step)
 
 
 # ---- the distributed part -------------------------------------------------------
-def _summarise(states, twins, params):
-    return summarise_clip(states, twins, params)
+def _summarise(states, twins, params, basis):
+    return summarise_clip(states, twins, params, basis)
 
 
 def run_block(pairs, states: dict, summaries: dict, twins, params: RecurrenceParams):
@@ -113,10 +157,11 @@ def compute_matches(states: dict[int, np.ndarray], twins, params: RecurrencePara
     sizes = {c: states[c].shape[0] for c in needed}
     if not pairs:
         return MatchTable.empty(), 0, 0
+    basis = pruning_basis((states[c] for c in needed), twins, params.basis_dims)
     if workers == 1 and scheduler is None:
         summaries = {}
         for k, c in enumerate(needed):
-            summaries[c] = _summarise(states[c], twins, params)
+            summaries[c] = _summarise(states[c], twins, params, basis)
             _report(progress, k + 1, len(needed) + len(pairs), "summaries")
         tables, total, scanned = [], 0, 0
         for k, p in enumerate(pairs):
@@ -125,10 +170,10 @@ def compute_matches(states: dict[int, np.ndarray], twins, params: RecurrencePara
             total, scanned = total + n, scanned + s
             _report(progress, len(needed) + k + 1, len(needed) + len(pairs), f"{p[0]}×{p[1]}")
         return MatchTable.concat(tables), total, scanned
-    return _on_dask(states, twins, params, pairs, needed, sizes, workers, scheduler, progress)
+    return _on_dask(states, twins, params, basis, pairs, needed, sizes, workers, scheduler, progress)
 
 
-def _on_dask(states, twins, params, pairs, needed, sizes, workers, scheduler, progress):
+def _on_dask(states, twins, params, basis, pairs, needed, sizes, workers, scheduler, progress):
     import logging
 
     from dask.distributed import Client, LocalCluster, as_completed
@@ -153,7 +198,7 @@ def _on_dask(states, twins, params, pairs, needed, sizes, workers, scheduler, pr
         n_workers = max(1, len(client.scheduler_info().get("workers", {})) or workers)
         blocks = split_blocks(pairs, sizes, BLOCKS_PER_WORKER * n_workers)
         state_futures = {c: client.scatter(states[c]) for c in needed}
-        summary_futures = {c: client.submit(_summarise, state_futures[c], twins, params, pure=False)
+        summary_futures = {c: client.submit(_summarise, state_futures[c], twins, params, basis, pure=False)
                            for c in needed}
         futures = []
         for block in blocks:
@@ -233,12 +278,13 @@ def discover(archive, params: DiscoveryParams | None = None, *, incremental: boo
         pairs = [(a, b) for a in ids for b in ids if a in new or b in new]
     else:
         old, pairs = MatchTable.empty(), [(a, b) for a in ids for b in ids]
-    found, total, scanned = compute_matches(states, index.twins, rp, pairs, workers=workers,
-                                            scheduler=scheduler, progress=progress)
+    found, total, scanned = compute_matches(params.matched_states(states), index.twins, rp, pairs,
+                                            workers=workers, scheduler=scheduler, progress=progress)
     table = MatchTable.concat([old, found])
-    families = form_families(table, states, index.twins, rp.window, rp.limit)
+    families = families_of(table, states, index.twins, params)
     documents = _family_documents(families, entries)
     figures = {"clips": len(ids), "rows": int(sum(s.shape[0] for s in states.values())),
+               "rate": params.rate,
                "pairs_compared": len(pairs), "window_pairs": total,
                "pruned": round(1.0 - scanned / total, 4) if total else 0.0,
                "matches": len(table), "workers": workers if scheduler is None else None,

@@ -25,7 +25,9 @@ it was computed or split):
 5. Each member's distance is its mean paper distance to the seed's phrase along
    that alignment.
 
-Rows are analysis rows (:data:`bmsdb.poses.ANALYSIS_FPS`); a member's rows are
+Rows are the rows the matches count (the pose index's rows at
+:data:`bmsdb.poses.ANALYSIS_FPS`, or every step-th of them, then
+:func:`refine_families` sets the members at the full rate); a member's rows are
 [start, end) with ``end`` exclusive.
 """
 from __future__ import annotations
@@ -187,10 +189,13 @@ class _Grower:
         while self.hi - self.lo > self.window and far(self.lo):
             self.lo += 1
         mean = np.mean([self.sims[r] for r in range(self.lo, self.hi)], axis=0)
+        moved = self.lo - self.family.seed.start
         for (m, s, e), sim in zip(list(self._spans(self.lo, self.hi)), mean):
             n = self.states[m.clip].shape[0]
             m.start, m.end = max(0, s), min(n, e)
             m.distance = float(max(0.0, 1.0 - sim))
+            # the alignment, from now on, is to the phrase's first row
+            m.anchor += -moved / m.tempo if RELATION_TABLE[m.relation].reversed else moved / m.tempo
 
 
 def form_families(table: MatchTable, states: dict[int, np.ndarray], twins: np.ndarray,
@@ -251,3 +256,56 @@ def _gather(table: MatchTable, where: dict, clip: int, row: int, window: int, co
                                          float(table.distance[k]), float(anchor)))
             queue.append(len(family.members) - 1)
     return family
+
+
+def refine_families(families: list[Family], step: int, states: dict[int, np.ndarray],
+                    twins: np.ndarray, window: int, limit: float,
+                    tempo_step: float = 1.0) -> list[Family]:
+    """Families found on every ``step``-th row, their members set on every row:
+    each member's rows and alignment scaled by ``step``; each copy's tempo and
+    alignment to the first member re-chosen at the full rate, the best mean
+    distance over the phrase among tempos within one coarse tempo step
+    (``tempo_step``, the ratio of neighbouring tempos of the coarse grid) and
+    alignments within one coarse row; then each family's phrase grown and trimmed
+    again (rules 4 and 5) with ``window`` rows, in the families' order, earlier
+    families' phrases kept out. states: {clip id: (N, J, 4)} at the full rate."""
+    covered = {c: np.zeros(s.shape[0], bool) for c, s in states.items()}
+    factors = np.float64(tempo_step) ** np.linspace(-1.0, 1.0, 9)
+    shifts = np.linspace(-step, step, 2 * step + 1)
+    out = []
+    for coarse in families:
+        family = Family([Member(m.clip, m.start * step, (m.end - 1) * step + 1, m.relation,
+                                m.tempo, m.distance, m.anchor * step) for m in coarse.members])
+        seed = family.seed
+        seed_rows = np.arange(seed.start, seed.end)
+        sources = {False: states[seed.clip][seed_rows]}
+        sources[True] = mirror_states(sources[False], twins)
+        for m in family.members[1:]:
+            _realign(m, sources[RELATION_TABLE[m.relation].mirrored], seed_rows - seed.start,
+                     states[m.clip], factors, shifts)
+        _Grower(family, states, twins, covered, limit, window).grow(MAX_GROWTH * window)
+        for m in family.members:
+            covered[m.clip][m.start:m.end] = True
+        out.append(family)
+    return out
+
+
+def _realign(member: Member, seed_states: np.ndarray, offsets: np.ndarray, states: np.ndarray,
+             factors: np.ndarray, shifts: np.ndarray) -> None:
+    """The member's tempo and anchor with the least mean distance to the seed's
+    rows (first in order on a tie: the nearest to the coarse ones come first)."""
+    order = np.lexsort((np.abs(shifts)[None, :].repeat(factors.size, 0).ravel(),
+                        np.abs(np.log(factors))[:, None].repeat(shifts.size, 1).ravel()))
+    tempos = (member.tempo * factors)[:, None].repeat(shifts.size, 1).ravel()[order]
+    anchors = (member.anchor + shifts)[None, :].repeat(factors.size, 0).ravel()[order]
+    step = offsets[None, :] / tempos[:, None]
+    x = anchors[:, None] - step if RELATION_TABLE[member.relation].reversed else anchors[:, None] + step
+    rows = np.rint(x).astype(np.int64)
+    inside = np.all((rows >= 0) & (rows < states.shape[0]), axis=1)
+    if not inside.any():
+        return
+    rows = np.clip(rows, 0, states.shape[0] - 1)
+    sims = np.abs(np.einsum("mjc,kmjc->kmj", seed_states, states[rows])).mean(axis=2)
+    distance = np.where(inside, 1.0 - sims.mean(axis=1), np.inf)
+    best = int(np.argmin(distance))
+    member.tempo, member.anchor = float(tempos[best]), float(anchors[best])

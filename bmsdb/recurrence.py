@@ -32,6 +32,14 @@ one matrix product per relation (BLAS) rules out every (window, start) pair
 further apart than that bound plus the radius; the pairs left are scanned
 exactly, in tiles, by a compiled kernel (float64) that stops a path as soon as
 its distance so far exceeds what a kept path may have.
+
+The product is made small without weakening the bound much: each block's
+summary x is split by an orthonormal basis V (the archive's leading principal
+directions, :func:`pruning_basis`) into its projection Vᵀx and the length r of
+what is left, and since ‖Q(x − c)‖ ≥ |‖Qx‖ − ‖Qc‖| for the projector Q = I − VVᵀ,
+‖x − c‖² ≥ ‖Vᵀ(x − c)‖² + Σ_blocks (r_x − r_c)². That is one product of the
+vectors (Vᵀx, r) per block, with the full ‖x‖², so the pruning stays exact
+whatever the basis; the basis changes the speed only.
 """
 from __future__ import annotations
 
@@ -104,6 +112,7 @@ class RecurrenceParams:
     max_deg: float = 15.0
     tile: int = 16
     blocks: int = 3
+    basis_dims: int = 24
 
     def __post_init__(self):
         if self.window < 4:
@@ -169,23 +178,58 @@ def _paa(e: np.ndarray, offsets: np.ndarray, starts: int, window: int, blocks: i
     return out.reshape(starts, blocks * d)
 
 
+def pruning_basis(states_list, twins, dims: int) -> np.ndarray:
+    """An orthonormal basis of the ``dims`` leading directions of the chordal
+    embedding's second moment over these clips and their mirror images (the
+    pruning's product is taken in it; any basis keeps the pruning exact).
+    states_list: iterable of (N, J, 4) -> (10·J, dims) float64."""
+    moment = None
+    for states in states_list:
+        e = embed(np.asarray(states, dtype=np.float32), dtype=np.float32).astype(np.float64)
+        m = e.T @ e
+        moment = m if moment is None else moment + m
+    if moment is None:
+        raise ParameterError("no clip to take a pruning basis from")
+    index, sign = mirror_embedding_permutation(twins)
+    moment = moment + (sign[:, None] * moment[np.ix_(index, index)] * sign[None, :])
+    values, vectors = np.linalg.eigh(moment)
+    dims = max(1, min(int(dims), vectors.shape[1]))
+    return np.ascontiguousarray(vectors[:, ::-1][:, :dims])
+
+
+def _reduced(x: np.ndarray, basis: np.ndarray, blocks: int) -> np.ndarray:
+    """Per block, (Vᵀxₖ, ‖xₖ − VVᵀxₖ‖): (n, blocks·D) -> (n, blocks·(dims + 1)) float32,
+    computed in float64 (the residual's length is a difference of near-equal sizes)."""
+    n = x.shape[0]
+    xb = np.asarray(x, dtype=np.float64).reshape(n, blocks, -1)
+    p = xb @ basis
+    rest = np.sqrt(np.maximum(np.einsum("nbd,nbd->nb", xb, xb) - np.einsum("nbk,nbk->nb", p, p), 0.0))
+    return np.concatenate([p, rest[..., None]], axis=2).reshape(n, -1).astype(np.float32)
+
+
 @dataclass
 class ClipSummary:
     """What the pruning knows of one clip, computed once and used against every
     other clip: each window's PAA vector (and its mirror image's), and at each
     path start the mean PAA vector over every tempo with the radius that holds
-    them all, forward and reversed."""
+    them all, forward and reversed; the vectors reduced in the pruning basis
+    (module docstring), R = blocks·(basis dims + 1), with their full squared lengths."""
 
     rows: int
     moving: np.ndarray        # (windows,) bool
-    windows: np.ndarray       # (windows, D) float32
-    mirrored: np.ndarray      # (windows, D) float32
-    starts: np.ndarray        # (2, rows, D) float32: forward, reversed
+    windows: np.ndarray       # (windows, R) float32
+    mirrored: np.ndarray      # (windows, R) float32
+    starts: np.ndarray        # (2, rows, R) float32: forward, reversed
     radii: np.ndarray         # (2, rows) float32 (−1: no path starts there)
+    window_norms: np.ndarray  # (2, windows) float32: ‖x‖² of plain, mirrored
+    start_norms: np.ndarray   # (2, rows) float32: ‖c‖² forward, reversed
+    basis: np.ndarray         # (10·J, dims) the reduction's basis
 
 
-def summarise_clip(states: np.ndarray, twins: np.ndarray, params: RecurrenceParams) -> ClipSummary:
-    """The clip's summaries for the pruning. states (N, J, 4)."""
+def summarise_clip(states: np.ndarray, twins: np.ndarray, params: RecurrenceParams,
+                   basis: np.ndarray) -> ClipSummary:
+    """The clip's summaries for the pruning. states (N, J, 4); basis (10·J, dims)
+    from :func:`pruning_basis`, the same for every clip compared."""
     w, k = params.window, params.blocks
     n = states.shape[0]
     e = embed(np.asarray(states, dtype=np.float32), dtype=np.float32)
@@ -214,7 +258,11 @@ def summarise_clip(states: np.ndarray, twins: np.ndarray, params: RecurrencePara
             np.maximum(radius[:starts], np.linalg.norm(v - centres[direction, :starts], axis=1),
                        out=radius[:starts])
         radii[direction] = np.where(live, radius, -1.0)
-    return ClipSummary(n, moving, u, um, centres, radii)
+    norms = lambda x: np.einsum("ij,ij->i", x, x, dtype=np.float64).astype(np.float32)  # noqa: E731
+    return ClipSummary(n, moving, _reduced(u, basis, k), _reduced(um, basis, k),
+                       np.stack([_reduced(centres[0], basis, k), _reduced(centres[1], basis, k)]),
+                       radii, np.stack([norms(u), norms(um)]),
+                       np.stack([norms(centres[0]), norms(centres[1])]), basis)
 
 
 def _match_bound(window: int, limit: float) -> float:
@@ -241,19 +289,20 @@ def _mark(gram, qn, cn, reach, moving, lo, bit, flags):  # pragma: no cover - co
 def candidate_flags(qa: ClipSummary, tb: ClipSummary, params: RecurrenceParams) -> np.ndarray:
     """For every (window of A, start in B): bit r set when relation code r may
     match there (the PAA bound, module docstring). -> (windows, rows) uint8."""
+    if qa.basis is not tb.basis and not np.array_equal(qa.basis, tb.basis):
+        raise ParameterError("the two clips were summarised in different pruning bases")
     bound = _match_bound(params.window, params.limit)
     flags = np.zeros((qa.windows.shape[0], tb.rows), np.uint8)
     if flags.size == 0:
         return flags
-    qn = {False: np.einsum("ij,ij->i", qa.windows, qa.windows),
-          True: np.einsum("ij,ij->i", qa.mirrored, qa.mirrored)}
+    qn = {False: qa.window_norms[0], True: qa.window_norms[1]}
     gram = np.empty((min(_FILTER_ROWS, flags.shape[0]), tb.rows), np.float32)
     for code in params.codes:
         rel = RELATION_TABLE[code]
         vectors = qa.mirrored if rel.mirrored else qa.windows
         direction = int(rel.reversed)
         centres, radii = tb.starts[direction], tb.radii[direction]
-        cn = np.einsum("ij,ij->i", centres, centres)
+        cn = tb.start_norms[direction]
         reach = np.where(radii >= 0, (bound + radii) ** 2, -1.0).astype(np.float32)
         for lo in range(0, vectors.shape[0], _FILTER_ROWS):
             hi = min(lo + _FILTER_ROWS, vectors.shape[0])

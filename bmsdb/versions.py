@@ -15,7 +15,8 @@ FORMAT_VERSIONS: dict[str, int] = {
     "bmsdb-pose-index": 1,     # index/pose.json + pose.faiss + pose-states.npy
     "bmsdb-descriptors": 1,    # index/descriptors-*.json + .faiss
     "bmsdb-motion-graph": 2,   # bmsdb graph build's JSON (2: clips retargeted across rigs)
-    "bmsdb-matches": 1,        # discovery/matches.npz: every recurrence discovery found
+    "bmsdb-matches": 2,        # discovery/matches.npz: every recurrence discovery found
+                               # (2: rows at the parameters' matching rate; 1: at 30 Hz, no rate)
 }
 
 #: The catalogue's schema: the newest script in migrations/versions/ (alembic's

@@ -14,13 +14,13 @@ import pytest
 
 import bmsdb
 from bmsdb.archive import Archive
-from bmsdb.discovery import (DiscoveryParams, compute_matches, discover, family, family_list,
-                             split_blocks)
+from bmsdb.discovery import (DiscoveryParams, compute_matches, discover, families_of, family,
+                             family_list, split_blocks)
 from bmsdb.errors import ParameterError
-from bmsdb.families import MatchTable, form_families
+from bmsdb.families import MatchTable
 from bmsdb.poses import SLOT_TWINS, pose_states
 from bmsdb.recurrence import (RELATION_TABLE, RELATIONS, RecurrenceParams, compose_relations,
-                              pair_matches, parse_relations, summarise_clip)
+                              pair_matches, parse_relations, pruning_basis, summarise_clip)
 from bmsdb_cli.main import main
 from conftest import FIXTURES, SHARED_CMU
 from naive_discovery import naive_match_table, naive_pair_matches
@@ -53,34 +53,44 @@ def test_matches_equal_the_brute_force_scan(walk_states, relations):
     params = RecurrenceParams(window=13, tempos=(0.8, 1.0, 1.25), max_deg=15,
                               relations=parse_relations(relations))
     codes = set(params.codes.tolist())
+    # the pruning basis changes the speed only: a poor one (2 directions) prunes less
+    bases = {dims: pruning_basis([walk_states, salsa], SLOT_TWINS, dims) for dims in (24, 2)}
     found_any = 0
     for a, b, same in ((walk_states, walk_states, True), (walk_states, salsa, False),
                        (salsa, salsa, True), (salsa, walk_states, False)):
-        fast = pair_matches(a, summarise_clip(a, SLOT_TWINS, params), b,
-                            summarise_clip(b, SLOT_TWINS, params), SLOT_TWINS, params, same)
         slow = naive_pair_matches(a, b, SLOT_TWINS, 13, params.tempos, codes, params.limit, same)
-        got = sorted(zip(fast.window_row.tolist(), fast.place_row.tolist(), fast.relation.tolist(),
-                         fast.tempo.tolist()))
         want = sorted((i, j, code, tempo) for i, j, _, code, tempo, _ in slow)
-        assert got == want
-        np.testing.assert_allclose(sorted(fast.distance), sorted(d for *_, d in slow), atol=1e-9)
-        assert fast.scanned <= fast.pairs
+        scanned = {}
+        for dims, basis in bases.items():
+            fast = pair_matches(a, summarise_clip(a, SLOT_TWINS, params, basis), b,
+                                summarise_clip(b, SLOT_TWINS, params, basis), SLOT_TWINS, params, same)
+            got = sorted(zip(fast.window_row.tolist(), fast.place_row.tolist(),
+                             fast.relation.tolist(), fast.tempo.tolist()))
+            assert got == want
+            np.testing.assert_allclose(sorted(fast.distance), sorted(d for *_, d in slow), atol=1e-9)
+            assert fast.scanned <= fast.pairs
+            scanned[dims] = fast.scanned
+        assert scanned[24] <= scanned[2]
         found_any += len(fast)
     assert found_any > 50          # the walk repeats itself: the comparison is not of empties
 
 
-def test_families_equal_those_of_the_brute_force_scan(planted_states, walk_states):
+@pytest.mark.parametrize("rate", [30.0, 15.0])
+def test_families_equal_those_of_the_brute_force_scan(planted_states, walk_states, rate):
     states = {k: planted_states[k] for k in (1, 4, 6)}
     states[9] = walk_states
-    params = DiscoveryParams(min_length=0.6).recurrence()
-    fast, pairs, scanned = compute_matches(states, SLOT_TWINS, params,
+    dp = DiscoveryParams(min_length=0.6, rate=rate)
+    params = dp.recurrence()
+    matched = dp.matched_states(states)
+    fast, pairs, scanned = compute_matches(matched, SLOT_TWINS, params,
                                            [(a, b) for a in states for b in states])
-    slow = naive_match_table(states, SLOT_TWINS, params.window, params.tempos,
-                             set(params.codes.tolist()), params.limit)
+    # the reference matches every step-th row too: that is what the rate means
+    slow = naive_match_table({c: s[::int(30 / rate)] for c, s in states.items()}, SLOT_TWINS,
+                             params.window, params.tempos, set(params.codes.tolist()), params.limit)
     assert len(fast) == len(slow) > 0
     assert 0 < scanned < pairs         # the pruning pruned, and left work to the scan
-    got = form_families(fast, states, SLOT_TWINS, params.window, params.limit)
-    want = form_families(slow, states, SLOT_TWINS, params.window, params.limit)
+    got = families_of(fast, states, SLOT_TWINS, dp)
+    want = families_of(slow, states, SLOT_TWINS, dp)
     assert len(got) == len(want) >= 2
     for g, w in zip(_members(got), _members(want)):
         assert [(c, r) for c, _, _, r in g] == [(c, r) for c, _, _, r in w]
@@ -92,9 +102,9 @@ def test_families_equal_those_of_the_brute_force_scan(planted_states, walk_state
 def test_planted_copies_are_one_family(planted, planted_states):
     params = DiscoveryParams()
     rp = params.recurrence()
-    table, _, _ = compute_matches(planted_states, SLOT_TWINS, rp,
+    table, _, _ = compute_matches(params.matched_states(planted_states), SLOT_TWINS, rp,
                                   [(a, b) for a in planted_states for b in planted_states])
-    families = form_families(table, planted_states, SLOT_TWINS, rp.window, rp.limit)
+    families = families_of(table, planted_states, SLOT_TWINS, params)
     names = {k: clip.name for k, (clip, _) in enumerate(planted, start=1)}
     where = {clip.name: span for clip, span in planted}
     holding = [f for f in families if {names[m.clip] for m in f.members} >= set(COPIES)]
@@ -114,10 +124,10 @@ def test_planted_copies_are_one_family(planted, planted_states):
 
 
 def test_a_walk_gives_its_strides_and_mirrored_half_strides(walk_states):
-    rp = DiscoveryParams(min_length=0.4).recurrence()
+    dp = DiscoveryParams(min_length=0.4)
     states = {1: walk_states}
-    table, _, _ = compute_matches(states, SLOT_TWINS, rp, [(1, 1)])
-    families = form_families(table, states, SLOT_TWINS, rp.window, rp.limit)
+    table, _, _ = compute_matches(dp.matched_states(states), SLOT_TWINS, dp.recurrence(), [(1, 1)])
+    families = families_of(table, states, SLOT_TWINS, dp)
     assert families
     fam = max(families, key=lambda f: len(f.members))
     plain = sorted(m.start for m in fam.members if m.relation == 0)
@@ -138,10 +148,10 @@ def test_clean_non_repeating_phrases_give_nothing(shared_cmu):
         row = start * 30 // fps
         pieces.append(states[row:row + 36])
     clean = {1: np.concatenate(pieces)}
-    rp = DiscoveryParams().recurrence()
-    table, pairs, _ = compute_matches(clean, SLOT_TWINS, rp, [(1, 1)])
+    dp = DiscoveryParams()
+    table, pairs, _ = compute_matches(dp.matched_states(clean), SLOT_TWINS, dp.recurrence(), [(1, 1)])
     assert pairs > 0 and len(table) == 0
-    assert form_families(table, clean, SLOT_TWINS, rp.window, rp.limit) == []
+    assert families_of(table, clean, SLOT_TWINS, dp) == []
 
 
 # ---- distributed ----------------------------------------------------------------------------
@@ -153,8 +163,8 @@ def test_the_split_does_not_change_the_matches(planted_states):
     blocks = split_blocks(pairs, sizes, 5)
     assert sorted(p for b in blocks for p in b) == sorted(pairs) and len(blocks) == 5
     from bmsdb.discovery import run_block
-    from bmsdb.recurrence import summarise_clip as summarise
-    summaries = {c: summarise(s, SLOT_TWINS, rp) for c, s in planted_states.items()}
+    basis = pruning_basis(planted_states.values(), SLOT_TWINS, rp.basis_dims)
+    summaries = {c: summarise_clip(s, SLOT_TWINS, rp, basis) for c, s in planted_states.items()}
     parts = MatchTable.concat([run_block(b, planted_states, summaries, SLOT_TWINS, rp)[0]
                                for b in reversed(blocks)])
     for f in MatchTable.FIELDS:
