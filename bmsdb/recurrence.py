@@ -110,9 +110,10 @@ class RecurrenceParams:
     tempos: tuple[float, ...] = (1.0,)
     relations: tuple[str, ...] = RELATION_NAMES
     max_deg: float = 15.0
-    tile: int = 16
-    blocks: int = 3
+    tile: int = 32
+    blocks: int = 2
     basis_dims: int = 24
+    tempo_groups: int = 2
 
     def __post_init__(self):
         if self.window < 4:
@@ -126,6 +127,8 @@ class RecurrenceParams:
                 raise ParameterError(f"unknown relation {r!r}; choose from {', '.join(RELATION_NAMES)}")
         if not self.relations:
             raise ParameterError("no relation to search")
+        if self.tempo_groups not in (1, 2, 4):
+            raise ParameterError(f"tempo groups must be 1, 2 or 4, got {self.tempo_groups}")
 
     @property
     def limit(self) -> float:
@@ -134,6 +137,19 @@ class RecurrenceParams:
     @property
     def codes(self) -> np.ndarray:
         return np.array([RELATIONS[r].code for r in self.relations], dtype=np.int64)
+
+    @property
+    def groups(self) -> int:
+        return max(1, min(self.tempo_groups, len(self.tempos)))
+
+    @property
+    def tempo_group(self) -> np.ndarray:
+        """The group of each tempo (neighbouring tempos together): (T,) int64."""
+        return (np.arange(len(self.tempos)) * self.groups) // len(self.tempos)
+
+    @property
+    def flag_type(self):
+        return np.uint8 if 4 * self.groups <= 8 else np.uint16
 
 
 def path_positions(window: int, tempos) -> tuple[np.ndarray, np.ndarray]:
@@ -211,18 +227,18 @@ def _reduced(x: np.ndarray, basis: np.ndarray, blocks: int) -> np.ndarray:
 class ClipSummary:
     """What the pruning knows of one clip, computed once and used against every
     other clip: each window's PAA vector (and its mirror image's), and at each
-    path start the mean PAA vector over every tempo with the radius that holds
-    them all, forward and reversed; the vectors reduced in the pruning basis
+    path start the mean PAA vector over the tempos of each group of neighbouring
+    tempos with the radius that holds them all, forward and reversed; the vectors reduced in the pruning basis
     (module docstring), R = blocks·(basis dims + 1), with their full squared lengths."""
 
     rows: int
     moving: np.ndarray        # (windows,) bool
     windows: np.ndarray       # (windows, R) float32
     mirrored: np.ndarray      # (windows, R) float32
-    starts: np.ndarray        # (2, rows, R) float32: forward, reversed
-    radii: np.ndarray         # (2, rows) float32 (−1: no path starts there)
+    starts: np.ndarray        # (2, G, rows, R) float32: forward, reversed; per tempo group
+    radii: np.ndarray         # (2, G, rows) float32 (−1: no path of the group starts there)
     window_norms: np.ndarray  # (2, windows) float32: ‖x‖² of plain, mirrored
-    start_norms: np.ndarray   # (2, rows) float32: ‖c‖² forward, reversed
+    start_norms: np.ndarray   # (2, G, rows) float32: ‖c‖²
     basis: np.ndarray         # (10·J, dims) the reduction's basis
 
 
@@ -240,29 +256,38 @@ def summarise_clip(states: np.ndarray, twins: np.ndarray, params: RecurrencePara
     full_index = (np.arange(k)[:, None] * d + index[None, :]).ravel()
     um = u[:, full_index] * np.tile(sign, k).astype(np.float32)
     pos, spans = path_positions(w, params.tempos)
-    centres = np.zeros((2, n, k * d), np.float32)
-    radii = np.full((2, n), -1.0, np.float32)
+    groups, group_of = params.groups, params.tempo_group
+    centres = np.zeros((2, groups, n, k * d), np.float32)
+    radii = np.full((2, groups, n), -1.0, np.float32)
     for direction in range(2):
-        variants = [(int(n - span), _paa(e, pos[direction, t], n - int(span), w, k))
-                    for t, span in enumerate(spans) if n - int(span) > 0]
-        if not variants:
-            continue
-        count = np.zeros(n, np.float32)
-        for starts, v in variants:
-            centres[direction, :starts] += v
-            count[:starts] += 1
-        live = count > 0
-        centres[direction, live] /= count[live, None]
-        radius = np.zeros(n, np.float32)
-        for starts, v in variants:
-            np.maximum(radius[:starts], np.linalg.norm(v - centres[direction, :starts], axis=1),
-                       out=radius[:starts])
-        radii[direction] = np.where(live, radius, -1.0)
+        for g in range(groups):
+            centres[direction, g], radii[direction, g] = _group_centre(
+                e, [pos[direction, t] for t in np.flatnonzero(group_of == g)], n, w, k)
     norms = lambda x: np.einsum("ij,ij->i", x, x, dtype=np.float64).astype(np.float32)  # noqa: E731
-    return ClipSummary(n, moving, _reduced(u, basis, k), _reduced(um, basis, k),
-                       np.stack([_reduced(centres[0], basis, k), _reduced(centres[1], basis, k)]),
-                       radii, np.stack([norms(u), norms(um)]),
-                       np.stack([norms(centres[0]), norms(centres[1])]), basis)
+    reduced = np.stack([np.stack([_reduced(c, basis, k) for c in cs]) for cs in centres])
+    start_norms = np.stack([np.stack([norms(c) for c in cs]) for cs in centres])
+    return ClipSummary(n, moving, _reduced(u, basis, k), _reduced(um, basis, k), reduced, radii,
+                       np.stack([norms(u), norms(um)]), start_norms, basis)
+
+
+def _group_centre(e, offsets_list, n, w, k):
+    """At each start, the mean of the paths' summaries over these tempos' offsets
+    and the radius that holds them all (−1 where none fits). -> (n, k·D), (n,)."""
+    centre = np.zeros((n, k * e.shape[1]), np.float32)
+    variants = [(n - int(o.max()), o) for o in offsets_list]      # o.max(): the span
+    variants = [(starts, _paa(e, o, starts, w, k)) for starts, o in variants if starts > 0]
+    if not variants:
+        return centre, np.full(n, -1.0, np.float32)
+    count = np.zeros(n, np.float32)
+    for starts, v in variants:
+        centre[:starts] += v
+        count[:starts] += 1
+    live = count > 0
+    centre[live] /= count[live, None]
+    radius = np.zeros(n, np.float32)
+    for starts, v in variants:
+        np.maximum(radius[:starts], np.linalg.norm(v - centre[:starts], axis=1), out=radius[:starts])
+    return centre, np.where(live, radius, -1.0).astype(np.float32)
 
 
 def _match_bound(window: int, limit: float) -> float:
@@ -276,23 +301,29 @@ _FILTER_ROWS = 2048
 
 @njit(cache=True, nogil=True)
 def _mark(gram, qn, cn, reach, moving, lo, bit, flags):  # pragma: no cover - compiled
-    """flags[lo + r, c] |= bit where ‖q_r − c_c‖² = qn + cn − 2·gram ≤ reach[c]."""
+    """flags[lo + r, c] |= bit where ‖q_r − c_c‖² = qn + cn − 2·gram ≤ reach[c]
+    (without a branch, so that the loop is vectorised)."""
+    n = gram.shape[1]
+    zero = bit - bit
     for r in range(gram.shape[0]):
         if not moving[lo + r]:
             continue
         q = qn[lo + r]
-        for c in range(gram.shape[1]):
-            if q + cn[c] - 2.0 * gram[r, c] <= reach[c]:
-                flags[lo + r, c] |= bit
+        g = gram[r]
+        out = flags[lo + r]
+        for c in range(n):
+            out[c] |= bit if q + cn[c] - np.float32(2.0) * g[c] <= reach[c] else zero
 
 
 def candidate_flags(qa: ClipSummary, tb: ClipSummary, params: RecurrenceParams) -> np.ndarray:
-    """For every (window of A, start in B): bit r set when relation code r may
-    match there (the PAA bound, module docstring). -> (windows, rows) uint8."""
+    """For every (window of A, start in B): bit r·G + g set when relation code r
+    may match there at a tempo of group g (the PAA bound, module docstring).
+    -> (windows, rows) uint8 (uint16 for 4 groups)."""
     if qa.basis is not tb.basis and not np.array_equal(qa.basis, tb.basis):
         raise ParameterError("the two clips were summarised in different pruning bases")
     bound = _match_bound(params.window, params.limit)
-    flags = np.zeros((qa.windows.shape[0], tb.rows), np.uint8)
+    groups = params.groups
+    flags = np.zeros((qa.windows.shape[0], tb.rows), params.flag_type)
     if flags.size == 0:
         return flags
     qn = {False: qa.window_norms[0], True: qa.window_norms[1]}
@@ -301,24 +332,28 @@ def candidate_flags(qa: ClipSummary, tb: ClipSummary, params: RecurrenceParams) 
         rel = RELATION_TABLE[code]
         vectors = qa.mirrored if rel.mirrored else qa.windows
         direction = int(rel.reversed)
-        centres, radii = tb.starts[direction], tb.radii[direction]
-        cn = tb.start_norms[direction]
-        reach = np.where(radii >= 0, (bound + radii) ** 2, -1.0).astype(np.float32)
-        for lo in range(0, vectors.shape[0], _FILTER_ROWS):
-            hi = min(lo + _FILTER_ROWS, vectors.shape[0])
-            block = gram[:hi - lo]
-            np.matmul(vectors[lo:hi], centres.T, out=block)
-            _mark(block, qn[rel.mirrored], cn, reach, qa.moving, lo, np.uint8(1 << int(code)), flags)
+        for g in range(groups):
+            centres, radii = tb.starts[direction, g], tb.radii[direction, g]
+            cn = tb.start_norms[direction, g]
+            reach = np.where(radii >= 0, (bound + radii) ** 2, -1.0).astype(np.float32)
+            bit = flags.dtype.type(1 << (int(code) * groups + g))
+            for lo in range(0, vectors.shape[0], _FILTER_ROWS):
+                hi = min(lo + _FILTER_ROWS, vectors.shape[0])
+                block = gram[:hi - lo]
+                np.matmul(vectors[lo:hi], centres.T, out=block)
+                _mark(block, qn[rel.mirrored], cn, reach, qa.moving, lo, bit, flags)
     return flags
 
 
 # ---- the exact scan of surviving tiles -----------------------------------------------
 @njit(cache=True, nogil=True)
-def _scan_tiles(a, am, b, flags, tile, window, pos, spans, moving, same,
+def _scan_tiles(a, am, bt, flags, tile, window, pos, spans, group, groups, moving, same,
                 limit, out_i, out_j, out_code, out_tempo, out_d):  # pragma: no cover - compiled
-    # flags (windows, rows) uint8: the relations the pruning left at each pair
+    # flags (windows, rows): bit code·groups + g, the relations and tempo groups the
+    # pruning left at each pair; bt (J, 4, rows): B's states, rows innermost, so the
+    # similarity's inner loop runs along B's rows (vectorised)
     na, nj_, _ = a.shape
-    nb = b.shape[0]
+    nb = bt.shape[2]
     n_windows = moving.shape[0]
     nt = spans.shape[0]
     max_span = 0
@@ -327,6 +362,9 @@ def _scan_tiles(a, am, b, flags, tile, window, pos, spans, moving, same,
             max_span = spans[t]
     rows_q = tile + window - 1
     rows_t = tile + max_span
+    group_mask = (1 << groups) - 1
+    side_mask0 = (1 << (2 * groups)) - 1
+    side_mask1 = side_mask0 << (2 * groups)
     sim = np.zeros((2, rows_q, rows_t))
     count = 0
     n_qt = (n_windows + tile - 1) // tile
@@ -343,18 +381,29 @@ def _scan_tiles(a, am, b, flags, tile, window, pos, spans, moving, same,
         ri = min(rows_q, na - i0)
         rj = min(rows_t, nb - j0)
         for side in range(2):
-            if side == 0 and (f & 3) == 0:
+            if side == 0 and (f & side_mask0) == 0:
                 continue
-            if side == 1 and (f & 12) == 0:
+            if side == 1 and (f & side_mask1) == 0:
                 continue
             src = a if side == 0 else am
             for r in range(ri):
+                row = sim[side, r]
                 for c in range(rj):
-                    s = 0.0
-                    for k in range(nj_):
-                        s += abs(src[i0 + r, k, 0] * b[j0 + c, k, 0] + src[i0 + r, k, 1] * b[j0 + c, k, 1]
-                                 + src[i0 + r, k, 2] * b[j0 + c, k, 2] + src[i0 + r, k, 3] * b[j0 + c, k, 3])
-                    sim[side, r, c] = s / nj_
+                    row[c] = 0.0
+                for k in range(nj_):
+                    a0 = src[i0 + r, k, 0]
+                    a1 = src[i0 + r, k, 1]
+                    a2 = src[i0 + r, k, 2]
+                    a3 = src[i0 + r, k, 3]
+                    b0 = bt[k, 0]
+                    b1 = bt[k, 1]
+                    b2 = bt[k, 2]
+                    b3 = bt[k, 3]
+                    for c in range(rj):
+                        row[c] += abs(a0 * b0[j0 + c] + a1 * b1[j0 + c] + a2 * b2[j0 + c]
+                                      + a3 * b3[j0 + c])
+                for c in range(rj):
+                    row[c] /= nj_
         for ii in range(tile):
             i = i0 + ii
             if i >= n_windows or not moving[i]:
@@ -363,18 +412,20 @@ def _scan_tiles(a, am, b, flags, tile, window, pos, spans, moving, same,
                 j = j0 + jj
                 if j >= nb:
                     break
-                fij = flags[i, j]
+                fij = np.int64(flags[i, j])
                 if fij == 0:
                     continue
                 best = 2.0
                 best_code = -1
                 best_t = -1
                 for code in range(4):
-                    if (fij >> code) & 1 == 0:
+                    if (fij >> (code * groups)) & group_mask == 0:
                         continue
                     side = code >> 1
                     direction = code & 1
                     for t in range(nt):
+                        if (fij >> (code * groups + group[t])) & 1 == 0:
+                            continue
                         span = spans[t]
                         if j + span >= nb:
                             continue
@@ -464,14 +515,14 @@ def pair_matches(a: np.ndarray, summary_a: ClipSummary, b: np.ndarray, summary_b
         return PairMatches.empty(pairs)
     a64 = np.ascontiguousarray(a, dtype=np.float64)
     am = np.ascontiguousarray(mirror_states(a64, twins))
-    b64 = np.ascontiguousarray(b, dtype=np.float64)
+    bt = np.ascontiguousarray(np.asarray(b, dtype=np.float64).transpose(1, 2, 0))
     capacity = max(1024, scanned)     # at most one match per (window, start)
     while True:
         buffers = (np.empty(capacity, np.int64), np.empty(capacity, np.int64),
                    np.empty(capacity, np.int64), np.empty(capacity, np.int64), np.empty(capacity))
-        count = _scan_tiles(a64, am, b64, flags, h,
-                            params.window, pos, spans, summary_a.moving, same, params.limit,
-                            *buffers)
+        count = _scan_tiles(a64, am, bt, flags, h, params.window, pos, spans,
+                            params.tempo_group, params.groups, summary_a.moving, same,
+                            params.limit, *buffers)
         if count <= capacity:
             break
         capacity = count

@@ -8,6 +8,7 @@ from __future__ import annotations
 import io
 import json
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -53,24 +54,28 @@ def test_matches_equal_the_brute_force_scan(walk_states, relations):
     params = RecurrenceParams(window=13, tempos=(0.8, 1.0, 1.25), max_deg=15,
                               relations=parse_relations(relations))
     codes = set(params.codes.tolist())
-    # the pruning basis changes the speed only: a poor one (2 directions) prunes less
+    # the pruning's basis and tempo groups change the speed only: a poor basis (2
+    # directions) and one group prune less; 3 groups (one a tempo) flag in 16 bits
     bases = {dims: pruning_basis([walk_states, salsa], SLOT_TWINS, dims) for dims in (24, 2)}
+    variants = {(24, 2): params, (2, 1): replace(params, tempo_groups=1, basis_dims=2),
+                (24, 4): replace(params, tempo_groups=4)}
     found_any = 0
     for a, b, same in ((walk_states, walk_states, True), (walk_states, salsa, False),
                        (salsa, salsa, True), (salsa, walk_states, False)):
         slow = naive_pair_matches(a, b, SLOT_TWINS, 13, params.tempos, codes, params.limit, same)
         want = sorted((i, j, code, tempo) for i, j, _, code, tempo, _ in slow)
         scanned = {}
-        for dims, basis in bases.items():
-            fast = pair_matches(a, summarise_clip(a, SLOT_TWINS, params, basis), b,
-                                summarise_clip(b, SLOT_TWINS, params, basis), SLOT_TWINS, params, same)
+        for (dims, groups), p in variants.items():
+            basis = bases[dims]
+            fast = pair_matches(a, summarise_clip(a, SLOT_TWINS, p, basis), b,
+                                summarise_clip(b, SLOT_TWINS, p, basis), SLOT_TWINS, p, same)
             got = sorted(zip(fast.window_row.tolist(), fast.place_row.tolist(),
                              fast.relation.tolist(), fast.tempo.tolist()))
             assert got == want
             np.testing.assert_allclose(sorted(fast.distance), sorted(d for *_, d in slow), atol=1e-9)
             assert fast.scanned <= fast.pairs
-            scanned[dims] = fast.scanned
-        assert scanned[24] <= scanned[2]
+            scanned[dims, groups] = fast.scanned
+        assert scanned[24, 4] <= scanned[24, 2] <= scanned[2, 1]
         found_any += len(fast)
     assert found_any > 50          # the walk repeats itself: the comparison is not of empties
 
