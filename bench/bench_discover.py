@@ -28,7 +28,7 @@ Each measurement runs in a fresh child process (the states handed over in an
 process and of its children (the Dask workers; the largest one). Timed:
 ``compute_matches`` (all ordered clip pairs; 1 worker: in the process, BLAS
 pinned to one thread as each Dask worker is; 2 workers: a Dask LocalCluster via
-``workers=2``, the cluster's start and stop included) and ``form_families``
+``workers=2``, the cluster's start and stop included) and ``families_of``
 (always serial); numba compilation is done before timing. Discovery's cost
 grows with the square of the rows: extrapolations scale the measured cost per
 (moving window, place) pair by (rows / rows measured)², assuming the sample's
@@ -38,8 +38,11 @@ turns off glibc's dynamic mmap threshold, so every large temporary array is
 mapped and faulted in afresh; the option takes it out of the workers'
 environment to show what that costs.
 
+``--rate`` is the rate windows are matched at (default 15 Hz; 30 is the rate of
+earlier runs), members are then set at 30 Hz.
+
 Anchor: ``stumpy.aamp(T_A, m, T_B, ignore_trivial=False)`` with m = the window
-(31 rows at 30 Hz) on the chordal embedding (``bmsdb.spectra.metrics.embed``,
+(16 rows at 15 Hz, 31 at 30 Hz) on the series discovery matches on, embedded (``bmsdb.spectra.metrics.embed``,
 10 per slot = 130 dims) of a random sample of ordered clip pairs, for the four
 relations (mirrored: the embedding of the mirrored states; reversed: the target
 series reversed). stumpy's ``maamp`` has no ``T_B``, so aamp runs once per
@@ -74,8 +77,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 import bmsdb  # noqa: E402
-from bmsdb.discovery import DiscoveryParams, compute_matches  # noqa: E402
-from bmsdb.families import form_families  # noqa: E402
+from bmsdb.discovery import DEFAULT_RATE, DiscoveryParams, compute_matches, families_of  # noqa: E402
 from bmsdb.kinematics import mirror_states  # noqa: E402
 from bmsdb.motifs import analysis_frames  # noqa: E402
 from bmsdb.poses import ANALYSIS_FPS, SLOT_TWINS, pose_states  # noqa: E402
@@ -204,28 +206,30 @@ def dask_worker_environ() -> dict:
     return dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
 
 
-def child(npz: Path, workers: int, out: Path, no_malloc_trim: bool) -> int:
+def child(npz: Path, workers: int, out: Path, no_malloc_trim: bool, rate: float) -> int:
     if workers > 1 and no_malloc_trim:
         import dask
         env = dask_worker_environ()
         env.pop("MALLOC_TRIM_THRESHOLD_", None)
         dask.config.set({"distributed.nanny.pre-spawn-environ": env})
     states = load_states(npz)
-    rp = DiscoveryParams().recurrence()
+    params = DiscoveryParams(rate=rate)
+    rp = params.recurrence()
     ids = sorted(states)
     pairs = [(a, b) for a in ids for b in ids]
     # compile (or load numba's cache) outside the timing
     first = max(ids, key=lambda c: states[c].shape[0])
-    warm = {1: states[first][:150]}
-    t, _, _ = compute_matches(warm, SLOT_TWINS, rp, [(1, 1)])
-    form_families(t, warm, SLOT_TWINS, rp.window, rp.limit)
+    warm = {1: states[first][:300]}
+    t, _, _ = compute_matches(params.matched_states(warm), SLOT_TWINS, rp, [(1, 1)])
+    families_of(t, warm, SLOT_TWINS, params)
     if workers > 1:
         import dask.distributed  # noqa: F401 - the import is not part of the work
     cpu0, load0 = _cpu_seconds(), os.getloadavg()[0]
     t0 = time.perf_counter()
-    table, window_pairs, scanned = compute_matches(states, SLOT_TWINS, rp, pairs, workers=workers)
+    table, window_pairs, scanned = compute_matches(params.matched_states(states), SLOT_TWINS, rp,
+                                                   pairs, workers=workers)
     t1 = time.perf_counter()
-    families = form_families(table, states, SLOT_TWINS, rp.window, rp.limit)
+    families = families_of(table, states, SLOT_TWINS, params)
     t2 = time.perf_counter()
     cpu = _cpu_seconds() - cpu0
     self_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -251,7 +255,9 @@ def child(npz: Path, workers: int, out: Path, no_malloc_trim: bool) -> int:
               "cluster_overhead_s": overhead, "cpu_s": cpu, "cores_used": cpu / (t2 - t0),
               "load_average": [load0, os.getloadavg()[0]], "maxrss_self_mb": self_mb,
               "maxrss_children_mb": child_mb, "digest": table_digest(table),
-              "threads": {v: os.environ.get(v) for v in THREAD_VARS}}
+              "threads": {v: os.environ.get(v) for v in THREAD_VARS}, "rate": rate,
+              "family_members": [[[m.clip, m.start, m.end, m.relation, m.tempo] for m in f.members]
+                                 for f in families]}
     out.write_text(json.dumps(result))
     return 0
 
@@ -262,16 +268,18 @@ def _cpu_seconds() -> float:
                                                  resource.getrusage(resource.RUSAGE_CHILDREN)))
 
 
-def measure(states: dict, workers: int, tmp: Path, no_malloc_trim: bool = False) -> dict:
+def measure(states: dict, workers: int, tmp: Path, no_malloc_trim: bool = False,
+            rate: float = DEFAULT_RATE) -> dict:
     npz = tmp / "states.npz"
     if not npz.exists():
         save_states(states, npz)
-    out = tmp / f"result-{workers}.json"
+    out = tmp / f"result-{workers}-{rate:g}.json"
     env = dict(os.environ)
     if workers == 1:
         env.update({v: "1" for v in THREAD_VARS})
     subprocess.run([sys.executable, __file__, "--child", os.fspath(npz), "--child-workers", str(workers),
-                    "--child-out", os.fspath(out)] + (["--no-malloc-trim"] if no_malloc_trim else []),
+                    "--child-out", os.fspath(out), "--child-rate", str(rate)]
+                   + (["--no-malloc-trim"] if no_malloc_trim else []),
                    check=True, env=env, cwd=ROOT)
     return json.loads(out.read_text())
 
@@ -335,12 +343,14 @@ def run_section(name: str, states: dict, info: dict, args, prepare_s: float) -> 
     runs = {}
     with tempfile.TemporaryDirectory(prefix="bmsdb-discover-", dir=os.environ.get("TMPDIR")) as tmp:
         for w in args.workers:
-            runs[w] = measure(states, w, Path(tmp), args.no_malloc_trim)
-    rp = DiscoveryParams().recurrence()
+            runs[w] = measure(states, w, Path(tmp), args.no_malloc_trim, args.rate)
+    params = DiscoveryParams(rate=args.rate)
+    rp = params.recurrence()
     out = {"section": name, "info": info, "rows": rows, "prepare_s": prepare_s,
            "load_average_start": load, "runs": {str(w): r for w, r in runs.items()}}
-    out["anchor"] = a = (anchor(states, rp.window, args.anchor_pairs, args.anchor_dims, args.seed,
-                                args.anchor_repeat)
+    # the anchor joins the series discovery matches on (every step-th row, m = its window)
+    out["anchor"] = a = (anchor(params.matched_states(states), rp.window, args.anchor_pairs,
+                                args.anchor_dims, args.seed, args.anchor_repeat)
                          if args.anchor_pairs > 0 else None)
     out["load_average_end"] = os.getloadavg()[0]
     _print_runs(runs)
@@ -477,15 +487,19 @@ def main(argv=None) -> int:
     parser.add_argument("--child", help=argparse.SUPPRESS)
     parser.add_argument("--child-workers", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--child-out", help=argparse.SUPPRESS)
+    parser.add_argument("--child-rate", type=float, default=DEFAULT_RATE, help=argparse.SUPPRESS)
+    parser.add_argument("--rate", type=float, default=DEFAULT_RATE,
+                        help=f"the rate windows are matched at (Hz; default {DEFAULT_RATE:g})")
     args = parser.parse_args(argv)
     if args.child:
-        return child(Path(args.child), args.child_workers, Path(args.child_out), args.no_malloc_trim)
+        return child(Path(args.child), args.child_workers, Path(args.child_out), args.no_malloc_trim,
+                     args.child_rate)
     args.workers = [int(w) for w in args.workers.split(",")]
     wanted = [s.strip() for s in args.sections.split(",") if s.strip()]
     cmu = Path(args.cmu)
-    rp = DiscoveryParams().recurrence()
+    rp = DiscoveryParams(rate=args.rate).recurrence()
     print(f"discovery benchmark: window {rp.window} rows ({DiscoveryParams().min_length:g} s at "
-          f"{ANALYSIS_FPS:g} Hz), {len(rp.tempos)} tempos {rp.tempos[0]:.2f}-{rp.tempos[-1]:.2f}, "
+          f"{args.rate:g} Hz, members set at {ANALYSIS_FPS:g} Hz), {len(rp.tempos)} tempos {rp.tempos[0]:.2f}-{rp.tempos[-1]:.2f}, "
           f"{len(rp.relations)} relations, {rp.max_deg:g} deg; {os.cpu_count()} CPUs; "
           f"1 worker = this process with BLAS at 1 thread, N workers = a Dask LocalCluster of N "
           f"single-threaded processes", flush=True)
