@@ -316,4 +316,32 @@ def test_parameters_and_tables():
         DiscoveryParams(max_deg=200)
     with pytest.raises(ParameterError):
         RecurrenceParams(window=2)
+    with pytest.raises(ParameterError, match="divided by a whole number"):
+        DiscoveryParams(rate=12)
+    assert DiscoveryParams(rate=10).step == 3 and DiscoveryParams(rate=10).recurrence().window == 11
     assert DiscoveryParams.from_dict(DiscoveryParams().to_dict()) == DiscoveryParams()
+
+
+def test_a_match_table_of_format_1_is_read_as_matched_at_30_hz(tmp_path, sources):
+    """Format 1 (before the rate was a parameter) had rows at 30 Hz and no rate in its
+    parameters: incremental discovery goes on at 30 Hz and gives what a 30 Hz run from
+    scratch gives."""
+    from bmsdb.discovery import last_run
+    from bmsdb.store.match_file import match_path
+    archive = Archive.init(tmp_path / "archive")
+    _ingest(archive, sources, ["origin", "plain", "mirror"])
+    discover(archive, DiscoveryParams(rate=30.0))
+    path = match_path(archive.root)
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(str(arrays.pop("meta")))
+    old = {k: v for k, v in meta["parameters"].items() if k != "rate"}
+    np.savez(path, meta=np.array(json.dumps({**meta, "format_version": 1, "parameters": old})),
+             **arrays)
+    _ingest(archive, sources, ["backwards"])          # incremental, from the format-1 table
+    incremental = family_list(archive)
+    assert last_run(archive)["parameters"]["rate"] == 30.0
+    assert {m["clip"] for f in incremental for m in f["members"]} >= {"origin", "backwards"}
+    discover(archive, DiscoveryParams(rate=30.0))
+    assert _strip(family_list(archive)) == _strip(incremental)
+    archive.close()

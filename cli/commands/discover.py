@@ -39,6 +39,10 @@ def register(app: typer.Typer) -> None:
                  max_deg: float = typer.Option(15.0, "--max-deg", help="Largest mean distance "
                                                "of a copy to the phrase, as an equivalent "
                                                "joint angle in degrees."),
+                 rate: Optional[float] = typer.Option(
+                     None, "--rate", help="Rate in Hz windows are matched at: 30 divided by a "
+                     "whole number (default 15; 30 is the rate before it was a parameter). "
+                     "Lower is faster; members' bounds are set at 30 Hz either way."),
                  workers: int = typer.Option(1, "--workers", help="Run on a Dask LocalCluster "
                                              "of this many worker processes (1: in this process)."),
                  dask: Optional[str] = typer.Option(None, "--dask", metavar="ADDRESS",
@@ -55,7 +59,7 @@ def register(app: typer.Typer) -> None:
         from bmsdb.discovery import DiscoveryParams, discover as run
         # --incremental keeps the parameters the stored matches were found with
         params = None if incremental else \
-            DiscoveryParams.from_options(relations, tempo, min_length, max_deg)
+            DiscoveryParams.from_options(relations, tempo, min_length, max_deg, rate)
         with _archive(ctx) as archive, progress_bar("discovering", json) as progress:
             figures = run(archive, params, incremental=incremental, workers=workers,
                           scheduler=dask, progress=progress)
