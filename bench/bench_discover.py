@@ -236,12 +236,11 @@ def child(npz: Path, workers: int, out: Path, no_malloc_trim: bool, rate: float)
     child_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     overhead = None
     if workers > 1:   # what starting and stopping the cluster costs, measured apart
-        import logging
+        from dask.distributed import Client
 
-        from dask.distributed import Client, LocalCluster
+        from bmsdb.discovery import local_cluster
         s = time.perf_counter()
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        cluster = local_cluster(workers)
         client = Client(cluster)
         client.close()
         cluster.close()

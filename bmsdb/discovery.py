@@ -33,10 +33,11 @@ from .store import family_rows, match_file
 #: blocks per worker: enough that a slow block does not leave the others idle
 BLOCKS_PER_WORKER = 4
 
-#: the rate windows are matched at by default (Hz): a quarter of the window pairs
-#: of 30 Hz, half as long paths and about half the tempos; members' bounds are then
-#: set at 30 Hz (:func:`bmsdb.families.refine_families`)
-DEFAULT_RATE = 15.0
+#: the rate windows are matched at by default (Hz): a ninth of the window pairs of
+#: 30 Hz, paths a third as long and 6 tempos instead of 15 for 0.8-1.25; members'
+#: bounds are then set at 30 Hz (:func:`bmsdb.families.refine_families`). 15 Hz
+#: keeps closer to 30 Hz's families but costs about 1.8 times as much (README)
+DEFAULT_RATE = 10.0
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,10 @@ class DiscoveryParams:
         if not (step >= 1 and abs(step - round(step)) < 1e-9):
             raise ParameterError(f"the matching rate must be {ANALYSIS_FPS:g} Hz divided by a whole "
                                  f"number (30, 15, 10, ...), got {self.rate:g}")
+        if np.floor(self.min_length * self.rate) + 1 < 4:
+            raise ParameterError(f"at {self.rate:g} Hz a phrase needs at least "
+                                 f"{3 / self.rate:.2g} s (--min-length); match at a higher "
+                                 "rate (--rate 30) for shorter ones")
         self.recurrence()   # checks the rest
 
     @property
@@ -173,22 +178,33 @@ def compute_matches(states: dict[int, np.ndarray], twins, params: RecurrencePara
     return _on_dask(states, twins, params, basis, pairs, needed, sizes, workers, scheduler, progress)
 
 
-def _on_dask(states, twins, params, basis, pairs, needed, sizes, workers, scheduler, progress):
+def local_cluster(workers: int):
+    """A Dask LocalCluster of single-threaded worker processes, as discovery runs it."""
     import logging
 
-    from dask.distributed import Client, LocalCluster, as_completed
     import dask
+    from dask.distributed import LocalCluster
+    # Dask starts workers with MALLOC_TRIM_THRESHOLD_ low, which returns every freed
+    # block to the system: the scan's per-pair buffers then cost page faults
+    # (measured: 13 s of system time in a 34 s run); glibc's default here
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    # forked workers start with the modules this process has imported (and the
+    # kernels it has loaded): spawned ones took 2.5 s (quiet machine) to 10 s (loaded)
+    # to start and then imported bmsdb and loaded numba's cache each, which on small
+    # archives was most of the run
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": environ,
+                          "distributed.worker.multiprocessing-method": "fork"}):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            dashboard_address=None, silence_logs=logging.ERROR)
+
+
+def _on_dask(states, twins, params, basis, pairs, needed, sizes, workers, scheduler, progress):
+    from dask.distributed import Client, as_completed
     cluster = None
     try:
         if scheduler is None:
-            # Dask starts workers with MALLOC_TRIM_THRESHOLD_ low, which returns every
-            # freed block to the system: the scan's per-pair buffers then cost page
-            # faults (measured: 13 s of system time in a 34 s run); glibc's default here
-            environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
-            environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-            with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
-                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR)
+            cluster = local_cluster(workers)
             client = Client(cluster)
         else:
             client = Client(scheduler, timeout=30)

@@ -80,7 +80,7 @@ def test_matches_equal_the_brute_force_scan(walk_states, relations):
     assert found_any > 50          # the walk repeats itself: the comparison is not of empties
 
 
-@pytest.mark.parametrize("rate", [30.0, 15.0])
+@pytest.mark.parametrize("rate", [30.0, 15.0, 10.0])
 def test_families_equal_those_of_the_brute_force_scan(planted_states, walk_states, rate):
     states = {k: planted_states[k] for k in (1, 4, 6)}
     states[9] = walk_states
@@ -319,6 +319,9 @@ def test_parameters_and_tables():
     with pytest.raises(ParameterError, match="divided by a whole number"):
         DiscoveryParams(rate=12)
     assert DiscoveryParams(rate=10).step == 3 and DiscoveryParams(rate=10).recurrence().window == 11
+    with pytest.raises(ParameterError, match="--rate 30"):
+        DiscoveryParams(min_length=0.25, rate=10)
+    assert DiscoveryParams(min_length=0.25, rate=30).recurrence().window == 8
     assert DiscoveryParams.from_dict(DiscoveryParams().to_dict()) == DiscoveryParams()
 
 

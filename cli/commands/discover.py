@@ -41,7 +41,7 @@ def register(app: typer.Typer) -> None:
                                                "joint angle in degrees."),
                  rate: Optional[float] = typer.Option(
                      None, "--rate", help="Rate in Hz windows are matched at: 30 divided by a "
-                     "whole number (default 15; 30 is the rate before it was a parameter). "
+                     "whole number (default 10; 30 is the rate before it was a parameter). "
                      "Lower is faster; members' bounds are set at 30 Hz either way."),
                  workers: int = typer.Option(1, "--workers", help="Run on a Dask LocalCluster "
                                              "of this many worker processes (1: in this process)."),
