@@ -121,12 +121,26 @@ def families_of(table: MatchTable, states: dict[int, np.ndarray], twins,
 
 
 # ---- the distributed part -------------------------------------------------------
+def _one_blas_thread():
+    """BLAS at one thread while discovery runs: its products are many and small,
+    and with OpenBLAS's threads (busy-waiting between calls) the shared clips took
+    52 s instead of 7.7 s on 2 loaded cores; on Dask each worker is one thread already."""
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def _summarise(states, twins, params, basis):
-    return summarise_clip(states, twins, params, basis)
+    with _one_blas_thread():
+        return summarise_clip(states, twins, params, basis)
 
 
 def run_block(pairs, states: dict, summaries: dict, twins, params: RecurrenceParams):
     """The matches of a block of ordered clip pairs: (MatchTable, pairs, scanned)."""
+    with _one_blas_thread():
+        return _run_block(pairs, states, summaries, twins, params)
+
+
+def _run_block(pairs, states, summaries, twins, params):
     tables, total, scanned = [], 0, 0
     for a, b in pairs:
         m = pair_matches(states[a], summaries[a], states[b], summaries[b], twins, params, a == b)
@@ -162,19 +176,10 @@ def compute_matches(states: dict[int, np.ndarray], twins, params: RecurrencePara
     sizes = {c: states[c].shape[0] for c in needed}
     if not pairs:
         return MatchTable.empty(), 0, 0
-    basis = pruning_basis((states[c] for c in needed), twins, params.basis_dims)
-    if workers == 1 and scheduler is None:
-        summaries = {}
-        for k, c in enumerate(needed):
-            summaries[c] = _summarise(states[c], twins, params, basis)
-            _report(progress, k + 1, len(needed) + len(pairs), "summaries")
-        tables, total, scanned = [], 0, 0
-        for k, p in enumerate(pairs):
-            t, n, s = run_block([p], states, summaries, twins, params)
-            tables.append(t)
-            total, scanned = total + n, scanned + s
-            _report(progress, len(needed) + k + 1, len(needed) + len(pairs), f"{p[0]}×{p[1]}")
-        return MatchTable.concat(tables), total, scanned
+    with _one_blas_thread():
+        basis = pruning_basis((states[c] for c in needed), twins, params.basis_dims)
+        if workers == 1 and scheduler is None:
+            return _in_process(states, twins, params, basis, pairs, needed, progress)
     return _on_dask(states, twins, params, basis, pairs, needed, sizes, workers, scheduler, progress)
 
 
@@ -197,6 +202,20 @@ def local_cluster(workers: int):
                           "distributed.worker.multiprocessing-method": "fork"}):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                             dashboard_address=None, silence_logs=logging.ERROR)
+
+
+def _in_process(states, twins, params, basis, pairs, needed, progress):
+    summaries = {}
+    for k, c in enumerate(needed):
+        summaries[c] = summarise_clip(states[c], twins, params, basis)
+        _report(progress, k + 1, len(needed) + len(pairs), "summaries")
+    tables, total, scanned = [], 0, 0
+    for k, p in enumerate(pairs):
+        t, n, s = _run_block([p], states, summaries, twins, params)
+        tables.append(t)
+        total, scanned = total + n, scanned + s
+        _report(progress, len(needed) + k + 1, len(needed) + len(pairs), f"{p[0]}×{p[1]}")
+    return MatchTable.concat(tables), total, scanned
 
 
 def _on_dask(states, twins, params, basis, pairs, needed, sizes, workers, scheduler, progress):

@@ -217,10 +217,10 @@ def _reduced(x: np.ndarray, basis: np.ndarray, blocks: int) -> np.ndarray:
     """Per block, (Vᵀxₖ, ‖xₖ − VVᵀxₖ‖): (n, blocks·D) -> (n, blocks·(dims + 1)) float32,
     computed in float64 (the residual's length is a difference of near-equal sizes)."""
     n = x.shape[0]
-    xb = np.asarray(x, dtype=np.float64).reshape(n, blocks, -1)
+    xb = np.asarray(x, dtype=np.float64).reshape(n, blocks, x.shape[1] // blocks)
     p = xb @ basis
     rest = np.sqrt(np.maximum(np.einsum("nbd,nbd->nb", xb, xb) - np.einsum("nbk,nbk->nb", p, p), 0.0))
-    return np.concatenate([p, rest[..., None]], axis=2).reshape(n, -1).astype(np.float32)
+    return np.concatenate([p, rest[..., None]], axis=2).reshape(n, blocks * (basis.shape[1] + 1)).astype(np.float32)
 
 
 @dataclass

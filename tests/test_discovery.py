@@ -159,6 +159,14 @@ def test_clean_non_repeating_phrases_give_nothing(shared_cmu):
     assert families_of(table, clean, SLOT_TWINS, dp) == []
 
 
+def test_a_clip_shorter_than_a_window_matches_nothing_and_is_no_error(walk_states):
+    dp = DiscoveryParams()
+    states = {1: walk_states, 2: walk_states[:3 * dp.recurrence().window - 6]}
+    table, pairs, _ = compute_matches(dp.matched_states(states), SLOT_TWINS, dp.recurrence(),
+                                      [(a, b) for a in states for b in states])
+    assert len(table) > 0 and not np.isin(2, table.query_clip)
+
+
 # ---- distributed ----------------------------------------------------------------------------
 def test_the_split_does_not_change_the_matches(planted_states):
     rp = DiscoveryParams().recurrence()
