@@ -21,44 +21,74 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .errors import ParameterError, StoreError
-from .families import MatchTable, form_families
+from .families import MatchTable, form_families, refine_families
 from .motifs import analysis_frames
 from .poses import ANALYSIS_FPS
 from .query import parse_tempo, tempo_grid
-from .recurrence import (RELATION_NAMES, RecurrenceParams, pair_matches, relation_name,
-                         summarise_clip)
+from .recurrence import (RELATION_NAMES, RecurrenceParams, pair_matches, pruning_basis,
+                         relation_name, summarise_clip)
 from .spectra.metrics import equivalent_angle
 from .store import family_rows, match_file
 
 #: blocks per worker: enough that a slow block does not leave the others idle
 BLOCKS_PER_WORKER = 4
 
+#: the rate windows are matched at by default (Hz): a ninth of the window pairs of
+#: 30 Hz, paths a third as long and 6 tempos instead of 15 for 0.8-1.25; members'
+#: bounds are then set at 30 Hz (:func:`bmsdb.families.refine_families`). 15 Hz
+#: keeps closer to 30 Hz's families but costs about 1.8 times as much (README)
+DEFAULT_RATE = 10.0
+
 
 @dataclass(frozen=True)
 class DiscoveryParams:
-    """What ``bmsdb discover`` looks for (its options)."""
+    """What ``bmsdb discover`` looks for (its options). ``rate``: windows are matched
+    on every (30 Hz / rate)-th row of the pose index (the match table's rows are
+    at this rate); the families' members are then set at the full 30 Hz."""
 
     relations: tuple[str, ...] = RELATION_NAMES
     tempo: tuple[float, float] = (0.8, 1.25)
     min_length: float = 1.0
     max_deg: float = 15.0
+    rate: float = DEFAULT_RATE
 
     def __post_init__(self):
         if not (0.2 <= self.min_length <= 30):
             raise ParameterError(f"minimum length must be between 0.2 and 30 seconds, got {self.min_length}")
+        step = ANALYSIS_FPS / self.rate if self.rate > 0 else 0.0
+        if not (step >= 1 and abs(step - round(step)) < 1e-9):
+            raise ParameterError(f"the matching rate must be {ANALYSIS_FPS:g} Hz divided by a whole "
+                                 f"number (30, 15, 10, ...), got {self.rate:g}")
+        if np.floor(self.min_length * self.rate) + 1 < 4:
+            raise ParameterError(f"at {self.rate:g} Hz a phrase needs at least "
+                                 f"{3 / self.rate:.2g} s (--min-length); match at a higher "
+                                 "rate (--rate 30) for shorter ones")
         self.recurrence()   # checks the rest
+
+    @property
+    def step(self) -> int:
+        """Pose-index rows from one matched row to the next."""
+        return int(round(ANALYSIS_FPS / self.rate))
+
+    @property
+    def full_window(self) -> int:
+        """The window in pose-index rows (30 Hz), where members' bounds are set."""
+        return int(np.floor(self.min_length * ANALYSIS_FPS)) + 1
 
     @classmethod
     def from_options(cls, relations=None, tempo: str | None = None, min_length: float = 1.0,
-                     max_deg: float = 15.0) -> "DiscoveryParams":
+                     max_deg: float = 15.0, rate: float = None) -> "DiscoveryParams":
         from .recurrence import parse_relations
         rel = parse_relations(relations) if isinstance(relations, (str, type(None))) else tuple(relations)
         low_high = parse_tempo(tempo) if isinstance(tempo, str) else (tempo or (0.8, 1.25))
-        return cls(rel, (float(low_high[0]), float(low_high[1])), float(min_length), float(max_deg))
+        return cls(rel, (float(low_high[0]), float(low_high[1])), float(min_length), float(max_deg),
+                   float(DEFAULT_RATE if rate is None else rate))
 
     @classmethod
     def from_dict(cls, d: dict) -> "DiscoveryParams":
-        return cls(tuple(d["relations"]), tuple(d["tempo"]), float(d["min_length"]), float(d["max_deg"]))
+        # runs stored before the rate was a parameter (match table format 1) matched at 30 Hz
+        return cls(tuple(d["relations"]), tuple(d["tempo"]), float(d["min_length"]), float(d["max_deg"]),
+                   float(d.get("rate", ANALYSIS_FPS)))
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -66,18 +96,51 @@ class DiscoveryParams:
         return d
 
     def recurrence(self) -> RecurrenceParams:
-        window = int(np.floor(self.min_length * ANALYSIS_FPS)) + 1
-        return RecurrenceParams(window=window, tempos=tempo_grid(*self.tempo, self.min_length),
+        window = int(np.floor(self.min_length * self.rate)) + 1
+        return RecurrenceParams(window=window,
+                                tempos=tempo_grid(*self.tempo, self.min_length, rate=self.rate),
                                 relations=self.relations, max_deg=self.max_deg)
+
+    def matched_states(self, states: dict[int, np.ndarray]) -> dict[int, np.ndarray]:
+        """The rows windows are matched on: every ``step``-th pose-index row."""
+        return {c: s[::self.step] for c, s in states.items()}
+
+
+def families_of(table: MatchTable, states: dict[int, np.ndarray], twins,
+                params: DiscoveryParams, progress=None):
+    """The families of a match table found with ``params``, their members' rows at
+    the pose index's 30 Hz. states: {clip id: (N, J, 4)} at 30 Hz."""
+    rp = params.recurrence()
+    families = form_families(table, params.matched_states(states), twins, rp.window, rp.limit,
+                             progress)
+    if params.step == 1:
+        return families
+    tempo_step = rp.tempos[1] / rp.tempos[0] if len(rp.tempos) > 1 else 1.0
+    return refine_families(families, params.step, states, twins, params.full_window, rp.limit,
+                           tempo_step)
 
 
 # ---- the distributed part -------------------------------------------------------
-def _summarise(states, twins, params):
-    return summarise_clip(states, twins, params)
+def _one_blas_thread():
+    """BLAS at one thread while discovery runs: its products are many and small,
+    and with OpenBLAS's threads (busy-waiting between calls) the shared clips took
+    52 s instead of 7.7 s on 2 loaded cores; on Dask each worker is one thread already."""
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+def _summarise(states, twins, params, basis):
+    with _one_blas_thread():
+        return summarise_clip(states, twins, params, basis)
 
 
 def run_block(pairs, states: dict, summaries: dict, twins, params: RecurrenceParams):
     """The matches of a block of ordered clip pairs: (MatchTable, pairs, scanned)."""
+    with _one_blas_thread():
+        return _run_block(pairs, states, summaries, twins, params)
+
+
+def _run_block(pairs, states, summaries, twins, params):
     tables, total, scanned = [], 0, 0
     for a, b in pairs:
         m = pair_matches(states[a], summaries[a], states[b], summaries[b], twins, params, a == b)
@@ -113,37 +176,54 @@ def compute_matches(states: dict[int, np.ndarray], twins, params: RecurrencePara
     sizes = {c: states[c].shape[0] for c in needed}
     if not pairs:
         return MatchTable.empty(), 0, 0
-    if workers == 1 and scheduler is None:
-        summaries = {}
-        for k, c in enumerate(needed):
-            summaries[c] = _summarise(states[c], twins, params)
-            _report(progress, k + 1, len(needed) + len(pairs), "summaries")
-        tables, total, scanned = [], 0, 0
-        for k, p in enumerate(pairs):
-            t, n, s = run_block([p], states, summaries, twins, params)
-            tables.append(t)
-            total, scanned = total + n, scanned + s
-            _report(progress, len(needed) + k + 1, len(needed) + len(pairs), f"{p[0]}×{p[1]}")
-        return MatchTable.concat(tables), total, scanned
-    return _on_dask(states, twins, params, pairs, needed, sizes, workers, scheduler, progress)
+    with _one_blas_thread():
+        basis = pruning_basis((states[c] for c in needed), twins, params.basis_dims)
+        if workers == 1 and scheduler is None:
+            return _in_process(states, twins, params, basis, pairs, needed, progress)
+    return _on_dask(states, twins, params, basis, pairs, needed, sizes, workers, scheduler, progress)
 
 
-def _on_dask(states, twins, params, pairs, needed, sizes, workers, scheduler, progress):
+def local_cluster(workers: int):
+    """A Dask LocalCluster of single-threaded worker processes, as discovery runs it."""
     import logging
 
-    from dask.distributed import Client, LocalCluster, as_completed
     import dask
+    from dask.distributed import LocalCluster
+    # Dask starts workers with MALLOC_TRIM_THRESHOLD_ low, which returns every freed
+    # block to the system: the scan's per-pair buffers then cost page faults
+    # (measured: 13 s of system time in a 34 s run); glibc's default here
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    # forked workers start with the modules this process has imported (and the
+    # kernels it has loaded): spawned ones took 2.5 s (quiet machine) to 10 s (loaded)
+    # to start and then imported bmsdb and loaded numba's cache each, which on small
+    # archives was most of the run
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": environ,
+                          "distributed.worker.multiprocessing-method": "fork"}):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            dashboard_address=None, silence_logs=logging.ERROR)
+
+
+def _in_process(states, twins, params, basis, pairs, needed, progress):
+    summaries = {}
+    for k, c in enumerate(needed):
+        summaries[c] = summarise_clip(states[c], twins, params, basis)
+        _report(progress, k + 1, len(needed) + len(pairs), "summaries")
+    tables, total, scanned = [], 0, 0
+    for k, p in enumerate(pairs):
+        t, n, s = _run_block([p], states, summaries, twins, params)
+        tables.append(t)
+        total, scanned = total + n, scanned + s
+        _report(progress, len(needed) + k + 1, len(needed) + len(pairs), f"{p[0]}×{p[1]}")
+    return MatchTable.concat(tables), total, scanned
+
+
+def _on_dask(states, twins, params, basis, pairs, needed, sizes, workers, scheduler, progress):
+    from dask.distributed import Client, as_completed
     cluster = None
     try:
         if scheduler is None:
-            # Dask starts workers with MALLOC_TRIM_THRESHOLD_ low, which returns every
-            # freed block to the system: the scan's per-pair buffers then cost page
-            # faults (measured: 13 s of system time in a 34 s run); glibc's default here
-            environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
-            environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-            with dask.config.set({"distributed.nanny.pre-spawn-environ": environ}):
-                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR)
+            cluster = local_cluster(workers)
             client = Client(cluster)
         else:
             client = Client(scheduler, timeout=30)
@@ -153,7 +233,7 @@ def _on_dask(states, twins, params, pairs, needed, sizes, workers, scheduler, pr
         n_workers = max(1, len(client.scheduler_info().get("workers", {})) or workers)
         blocks = split_blocks(pairs, sizes, BLOCKS_PER_WORKER * n_workers)
         state_futures = {c: client.scatter(states[c]) for c in needed}
-        summary_futures = {c: client.submit(_summarise, state_futures[c], twins, params, pure=False)
+        summary_futures = {c: client.submit(_summarise, state_futures[c], twins, params, basis, pure=False)
                            for c in needed}
         futures = []
         for block in blocks:
@@ -233,12 +313,13 @@ def discover(archive, params: DiscoveryParams | None = None, *, incremental: boo
         pairs = [(a, b) for a in ids for b in ids if a in new or b in new]
     else:
         old, pairs = MatchTable.empty(), [(a, b) for a in ids for b in ids]
-    found, total, scanned = compute_matches(states, index.twins, rp, pairs, workers=workers,
-                                            scheduler=scheduler, progress=progress)
+    found, total, scanned = compute_matches(params.matched_states(states), index.twins, rp, pairs,
+                                            workers=workers, scheduler=scheduler, progress=progress)
     table = MatchTable.concat([old, found])
-    families = form_families(table, states, index.twins, rp.window, rp.limit)
+    families = families_of(table, states, index.twins, params)
     documents = _family_documents(families, entries)
     figures = {"clips": len(ids), "rows": int(sum(s.shape[0] for s in states.values())),
+               "rate": params.rate,
                "pairs_compared": len(pairs), "window_pairs": total,
                "pruned": round(1.0 - scanned / total, 4) if total else 0.0,
                "matches": len(table), "workers": workers if scheduler is None else None,

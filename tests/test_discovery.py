@@ -8,19 +8,20 @@ from __future__ import annotations
 import io
 import json
 import shutil
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 import bmsdb
 from bmsdb.archive import Archive
-from bmsdb.discovery import (DiscoveryParams, compute_matches, discover, family, family_list,
-                             split_blocks)
+from bmsdb.discovery import (DiscoveryParams, compute_matches, discover, families_of, family,
+                             family_list, split_blocks)
 from bmsdb.errors import ParameterError
-from bmsdb.families import MatchTable, form_families
+from bmsdb.families import MatchTable
 from bmsdb.poses import SLOT_TWINS, pose_states
 from bmsdb.recurrence import (RELATION_TABLE, RELATIONS, RecurrenceParams, compose_relations,
-                              pair_matches, parse_relations, summarise_clip)
+                              pair_matches, parse_relations, pruning_basis, summarise_clip)
 from bmsdb_cli.main import main
 from conftest import FIXTURES, SHARED_CMU
 from naive_discovery import naive_match_table, naive_pair_matches
@@ -53,34 +54,48 @@ def test_matches_equal_the_brute_force_scan(walk_states, relations):
     params = RecurrenceParams(window=13, tempos=(0.8, 1.0, 1.25), max_deg=15,
                               relations=parse_relations(relations))
     codes = set(params.codes.tolist())
+    # the pruning's basis and tempo groups change the speed only: a poor basis (2
+    # directions) and one group prune less; 3 groups (one a tempo) flag in 16 bits
+    bases = {dims: pruning_basis([walk_states, salsa], SLOT_TWINS, dims) for dims in (24, 2)}
+    variants = {(24, 2): params, (2, 1): replace(params, tempo_groups=1, basis_dims=2),
+                (24, 4): replace(params, tempo_groups=4)}
     found_any = 0
     for a, b, same in ((walk_states, walk_states, True), (walk_states, salsa, False),
                        (salsa, salsa, True), (salsa, walk_states, False)):
-        fast = pair_matches(a, summarise_clip(a, SLOT_TWINS, params), b,
-                            summarise_clip(b, SLOT_TWINS, params), SLOT_TWINS, params, same)
         slow = naive_pair_matches(a, b, SLOT_TWINS, 13, params.tempos, codes, params.limit, same)
-        got = sorted(zip(fast.window_row.tolist(), fast.place_row.tolist(), fast.relation.tolist(),
-                         fast.tempo.tolist()))
         want = sorted((i, j, code, tempo) for i, j, _, code, tempo, _ in slow)
-        assert got == want
-        np.testing.assert_allclose(sorted(fast.distance), sorted(d for *_, d in slow), atol=1e-9)
-        assert fast.scanned <= fast.pairs
+        scanned = {}
+        for (dims, groups), p in variants.items():
+            basis = bases[dims]
+            fast = pair_matches(a, summarise_clip(a, SLOT_TWINS, p, basis), b,
+                                summarise_clip(b, SLOT_TWINS, p, basis), SLOT_TWINS, p, same)
+            got = sorted(zip(fast.window_row.tolist(), fast.place_row.tolist(),
+                             fast.relation.tolist(), fast.tempo.tolist()))
+            assert got == want
+            np.testing.assert_allclose(sorted(fast.distance), sorted(d for *_, d in slow), atol=1e-9)
+            assert fast.scanned <= fast.pairs
+            scanned[dims, groups] = fast.scanned
+        assert scanned[24, 4] <= scanned[24, 2] <= scanned[2, 1]
         found_any += len(fast)
     assert found_any > 50          # the walk repeats itself: the comparison is not of empties
 
 
-def test_families_equal_those_of_the_brute_force_scan(planted_states, walk_states):
+@pytest.mark.parametrize("rate", [30.0, 15.0, 10.0])
+def test_families_equal_those_of_the_brute_force_scan(planted_states, walk_states, rate):
     states = {k: planted_states[k] for k in (1, 4, 6)}
     states[9] = walk_states
-    params = DiscoveryParams(min_length=0.6).recurrence()
-    fast, pairs, scanned = compute_matches(states, SLOT_TWINS, params,
+    dp = DiscoveryParams(min_length=0.6, rate=rate)
+    params = dp.recurrence()
+    matched = dp.matched_states(states)
+    fast, pairs, scanned = compute_matches(matched, SLOT_TWINS, params,
                                            [(a, b) for a in states for b in states])
-    slow = naive_match_table(states, SLOT_TWINS, params.window, params.tempos,
-                             set(params.codes.tolist()), params.limit)
+    # the reference matches every step-th row too: that is what the rate means
+    slow = naive_match_table({c: s[::int(30 / rate)] for c, s in states.items()}, SLOT_TWINS,
+                             params.window, params.tempos, set(params.codes.tolist()), params.limit)
     assert len(fast) == len(slow) > 0
     assert 0 < scanned < pairs         # the pruning pruned, and left work to the scan
-    got = form_families(fast, states, SLOT_TWINS, params.window, params.limit)
-    want = form_families(slow, states, SLOT_TWINS, params.window, params.limit)
+    got = families_of(fast, states, SLOT_TWINS, dp)
+    want = families_of(slow, states, SLOT_TWINS, dp)
     assert len(got) == len(want) >= 2
     for g, w in zip(_members(got), _members(want)):
         assert [(c, r) for c, _, _, r in g] == [(c, r) for c, _, _, r in w]
@@ -92,9 +107,9 @@ def test_families_equal_those_of_the_brute_force_scan(planted_states, walk_state
 def test_planted_copies_are_one_family(planted, planted_states):
     params = DiscoveryParams()
     rp = params.recurrence()
-    table, _, _ = compute_matches(planted_states, SLOT_TWINS, rp,
+    table, _, _ = compute_matches(params.matched_states(planted_states), SLOT_TWINS, rp,
                                   [(a, b) for a in planted_states for b in planted_states])
-    families = form_families(table, planted_states, SLOT_TWINS, rp.window, rp.limit)
+    families = families_of(table, planted_states, SLOT_TWINS, params)
     names = {k: clip.name for k, (clip, _) in enumerate(planted, start=1)}
     where = {clip.name: span for clip, span in planted}
     holding = [f for f in families if {names[m.clip] for m in f.members} >= set(COPIES)]
@@ -114,10 +129,10 @@ def test_planted_copies_are_one_family(planted, planted_states):
 
 
 def test_a_walk_gives_its_strides_and_mirrored_half_strides(walk_states):
-    rp = DiscoveryParams(min_length=0.4).recurrence()
+    dp = DiscoveryParams(min_length=0.4)
     states = {1: walk_states}
-    table, _, _ = compute_matches(states, SLOT_TWINS, rp, [(1, 1)])
-    families = form_families(table, states, SLOT_TWINS, rp.window, rp.limit)
+    table, _, _ = compute_matches(dp.matched_states(states), SLOT_TWINS, dp.recurrence(), [(1, 1)])
+    families = families_of(table, states, SLOT_TWINS, dp)
     assert families
     fam = max(families, key=lambda f: len(f.members))
     plain = sorted(m.start for m in fam.members if m.relation == 0)
@@ -138,10 +153,18 @@ def test_clean_non_repeating_phrases_give_nothing(shared_cmu):
         row = start * 30 // fps
         pieces.append(states[row:row + 36])
     clean = {1: np.concatenate(pieces)}
-    rp = DiscoveryParams().recurrence()
-    table, pairs, _ = compute_matches(clean, SLOT_TWINS, rp, [(1, 1)])
+    dp = DiscoveryParams()
+    table, pairs, _ = compute_matches(dp.matched_states(clean), SLOT_TWINS, dp.recurrence(), [(1, 1)])
     assert pairs > 0 and len(table) == 0
-    assert form_families(table, clean, SLOT_TWINS, rp.window, rp.limit) == []
+    assert families_of(table, clean, SLOT_TWINS, dp) == []
+
+
+def test_a_clip_shorter_than_a_window_matches_nothing_and_is_no_error(walk_states):
+    dp = DiscoveryParams()
+    states = {1: walk_states, 2: walk_states[:3 * dp.recurrence().window - 6]}
+    table, pairs, _ = compute_matches(dp.matched_states(states), SLOT_TWINS, dp.recurrence(),
+                                      [(a, b) for a in states for b in states])
+    assert len(table) > 0 and not np.isin(2, table.query_clip)
 
 
 # ---- distributed ----------------------------------------------------------------------------
@@ -153,8 +176,8 @@ def test_the_split_does_not_change_the_matches(planted_states):
     blocks = split_blocks(pairs, sizes, 5)
     assert sorted(p for b in blocks for p in b) == sorted(pairs) and len(blocks) == 5
     from bmsdb.discovery import run_block
-    from bmsdb.recurrence import summarise_clip as summarise
-    summaries = {c: summarise(s, SLOT_TWINS, rp) for c, s in planted_states.items()}
+    basis = pruning_basis(planted_states.values(), SLOT_TWINS, rp.basis_dims)
+    summaries = {c: summarise_clip(s, SLOT_TWINS, rp, basis) for c, s in planted_states.items()}
     parts = MatchTable.concat([run_block(b, planted_states, summaries, SLOT_TWINS, rp)[0]
                                for b in reversed(blocks)])
     for f in MatchTable.FIELDS:
@@ -301,4 +324,35 @@ def test_parameters_and_tables():
         DiscoveryParams(max_deg=200)
     with pytest.raises(ParameterError):
         RecurrenceParams(window=2)
+    with pytest.raises(ParameterError, match="divided by a whole number"):
+        DiscoveryParams(rate=12)
+    assert DiscoveryParams(rate=10).step == 3 and DiscoveryParams(rate=10).recurrence().window == 11
+    with pytest.raises(ParameterError, match="--rate 30"):
+        DiscoveryParams(min_length=0.25, rate=10)
+    assert DiscoveryParams(min_length=0.25, rate=30).recurrence().window == 8
     assert DiscoveryParams.from_dict(DiscoveryParams().to_dict()) == DiscoveryParams()
+
+
+def test_a_match_table_of_format_1_is_read_as_matched_at_30_hz(tmp_path, sources):
+    """Format 1 (before the rate was a parameter) had rows at 30 Hz and no rate in its
+    parameters: incremental discovery goes on at 30 Hz and gives what a 30 Hz run from
+    scratch gives."""
+    from bmsdb.discovery import last_run
+    from bmsdb.store.match_file import match_path
+    archive = Archive.init(tmp_path / "archive")
+    _ingest(archive, sources, ["origin", "plain", "mirror"])
+    discover(archive, DiscoveryParams(rate=30.0))
+    path = match_path(archive.root)
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(str(arrays.pop("meta")))
+    old = {k: v for k, v in meta["parameters"].items() if k != "rate"}
+    np.savez(path, meta=np.array(json.dumps({**meta, "format_version": 1, "parameters": old})),
+             **arrays)
+    _ingest(archive, sources, ["backwards"])          # incremental, from the format-1 table
+    incremental = family_list(archive)
+    assert last_run(archive)["parameters"]["rate"] == 30.0
+    assert {m["clip"] for f in incremental for m in f["members"]} >= {"origin", "backwards"}
+    discover(archive, DiscoveryParams(rate=30.0))
+    assert _strip(family_list(archive)) == _strip(incremental)
+    archive.close()
