@@ -56,6 +56,9 @@ CREATED_BY = f"bmsdb {__version__}"
 INDEX_DIR = "index"
 #: Sheet columns that are not kept as metadata: the id, and the frame rate (a column).
 _NOT_METADATA = {"framerate"}
+#: Finished clips committed in one transaction (one directory fsync, one commit):
+#: a commit each cost about as much as a clip's whole HDF5 write.
+MAX_COMMIT_BATCH = 32
 
 
 # ---- ingest: what one file needs, what it gave -----------------------------
@@ -121,11 +124,12 @@ def prepare_clip_file(job: IngestJob) -> dict:
         clip = Clip(job.name, read.skeleton, read.motion, fps, source=job.source,
                     metadata=job.metadata)
         content = hashlib.sha256(read.content).hexdigest()
-        analysis = clip_analysis(clip)   # motifs and index states, in the worker too
+        spectra = clip_stored_spectra(clip)
+        analysis = clip_analysis(clip, spectra)   # motifs and index states, in the worker too
         payload = write_clip_file(job.temp_path, clip, skeleton_text=read.skeleton_text,
                                   skeleton_format=read.skeleton_format, options=read.options,
                                   content_sha256=content, quaternions=job.quaternions,
-                                  created_by=CREATED_BY, spectra=clip_stored_spectra(clip))
+                                  created_by=CREATED_BY, spectra=spectra)
     except BaseException as exc:
         _unlink(job.temp_path)
         if isinstance(exc, (KeyboardInterrupt, SystemExit)):
@@ -177,9 +181,11 @@ def _window(workers: int, executor: Executor | None) -> int:
 
 
 def _in_order(executor: Executor, jobs: list[IngestJob], window: int):
-    """(job, result) in job order, keeping at most ``window`` jobs in flight.
-    The window is topped up before waiting, so workers run while the caller
-    commits, and an inline executor runs each job only after the last commit."""
+    """Lists of (job, result) in job order, keeping at most ``window`` jobs in
+    flight: the next result (waited for) and those after it already finished,
+    so the caller commits them together. The window is topped up before waiting,
+    so workers run while the caller commits, and an inline executor runs each
+    job only after the last commit (its lists hold one job)."""
     pending: deque = deque()
     queue = iter(jobs)
     try:
@@ -191,16 +197,21 @@ def _in_order(executor: Executor, jobs: list[IngestJob], window: int):
                 pending.append((job, _submit(executor, job)))
             if not pending:
                 return
-            job, future = pending.popleft()
-            try:
-                result = future.result()
-            except Exception as exc:  # a worker died, or could not run the job
-                _unlink(job.temp_path)
-                result = {"ok": False, "failure": failure(job.path, exc, job.name)}
-            yield job, result
+            batch = [_result_of(*pending.popleft())]
+            while pending and pending[0][1].done() and len(batch) < MAX_COMMIT_BATCH:
+                batch.append(_result_of(*pending.popleft()))
+            yield batch
     finally:
         for job, future in pending:  # interrupted: what is not yet done, is debris
             future.cancel()
+
+
+def _result_of(job: IngestJob, future: Future) -> tuple[IngestJob, dict]:
+    try:
+        return job, future.result()
+    except Exception as exc:  # a worker died, or could not run the job
+        _unlink(job.temp_path)
+        return job, {"ok": False, "failure": failure(job.path, exc, job.name)}
 
 
 def _submit(executor: Executor, job: IngestJob) -> Future:
@@ -380,16 +391,21 @@ class Archive:
             done = len(report.skipped) + len(report.failed)
             ready: list[tuple[IngestJob, dict]] = []
             with _executor(workers, executor) as pool:
-                for job, result in _in_order(pool, jobs, _window(workers, executor)):
-                    if not result["ok"]:
-                        report.failed.append(result["failure"])
-                    elif strict:  # held back until every file is known to be good
-                        ready.append((job, result))
-                    else:
-                        self._commit([(job, result)], report)
-                    done += 1
-                    if progress:
-                        progress(done, len(files), job.path)
+                for batch in _in_order(pool, jobs, _window(workers, executor)):
+                    good = []
+                    for job, result in batch:
+                        if not result["ok"]:
+                            report.failed.append(result["failure"])
+                        elif strict:  # held back until every file is known to be good
+                            ready.append((job, result))
+                        else:
+                            good.append((job, result))
+                    if good:
+                        self._commit_each(good, report)
+                    for job, _ in batch:
+                        done += 1
+                        if progress:
+                            progress(done, len(files), job.path)
             if strict:
                 self._commit_all_or_nothing(ready, report)
             self._update_index(report)
@@ -466,12 +482,24 @@ class Archive:
                                   quaternions=self.folder.quaternions, options=options))
         return jobs
 
-    def _commit(self, batch: list[tuple[IngestJob, dict]], report: IngestReport) -> bool:
+    def _commit_each(self, batch: list[tuple[IngestJob, dict]], report: IngestReport) -> None:
+        """Commit finished clips, each all or nothing: together in one transaction,
+        and should that fail, one by one, so that one clip's failure (a name taken
+        meanwhile by another writer) is that clip's alone."""
+        if len(batch) > 1 and self._commit(batch, report, retry=True):
+            return
+        for item in batch:
+            self._commit([item], report)
+
+    def _commit(self, batch: list[tuple[IngestJob, dict]], report: IngestReport,
+                retry: bool = False) -> bool:
         """Publish the files of ``batch`` and commit their rows in one transaction;
         False (and the batch reported failed) when that failed. Files first: a
-        crash in between leaves adoptable files, never rows without files."""
-        from .store.hdf5 import publish
-        published: list[Path] = []
+        crash in between leaves adoptable files, never rows without files.
+        ``retry``: on failure, report nothing and put the files back under their
+        temporary names, to be committed again."""
+        from .store.folder import fsync_dir
+        published: list[tuple[Path, str]] = []
         added: list[dict] = []
         try:
             with self.catalogue.session() as s:
@@ -485,8 +513,8 @@ class Archive:
                         result["skeleton_sha256"], result["bone_names"],
                         result["skeleton_format"], result["rig"])
                     target = self.folder.path_of(relpath)
-                    publish(job.temp_path, target)
-                    published.append(target)
+                    os.replace(job.temp_path, target)
+                    published.append((target, job.temp_path))
                     row = self.catalogue.add_clip(
                         s, name=job.name, content_sha256=result["content_sha256"],
                         payload_sha256=result["payload_sha256"], fps=result["fps"],
@@ -499,20 +527,26 @@ class Archive:
                                   "motifs": len(result["motifs"].findings)})
                     self._to_index[row.id] = (job.name, row.fps, row.frames,
                                               result["index_states"])
+                for folder in {target.parent for target, _ in published}:
+                    fsync_dir(folder)   # the renames are durable before the rows
                 s.commit()
         except (BmsdbError, SQLAlchemyError, OSError) as exc:
+            for item in added:
+                self._to_index.pop(item["id"], None)
+            if retry:
+                for target, temp in published:  # back to where they were, to commit again
+                    os.replace(target, temp)
+                return False
             for job, _ in batch:
                 _unlink(job.temp_path)
-            for path in published:  # never committed: take them back
-                _unlink(path)
+            for target, _ in published:  # never committed: take them back
+                _unlink(target)
             if isinstance(exc, SQLAlchemyError):
                 exc = database_error(exc)
             elif isinstance(exc, OSError):
                 exc = StoreError(f"cannot publish the clip file: {exc.strerror}")
             for job, _ in batch:
                 report.failed.append(failure(job.path, exc, job.name))
-            for item in added:
-                self._to_index.pop(item["id"], None)
             return False
         report.ingested.extend(added)
         return True

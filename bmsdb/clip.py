@@ -98,8 +98,17 @@ class Clip:
                                   self.joint_offsets)
 
     def states(self, joints="paper", root: str = "heading-free"):
-        """Ψ(t) for a joint set (by role): ((N, K, 4) quaternions, joint names)."""
-        return states(self.skeleton, self.quaternions, joints, root)
+        """Ψ(t) for a joint set (by role): ((N, K, 4) quaternions, joint names).
+        Kept per joint set and root mode, read-only: ingest's spectra, motifs
+        and symmetry all ask for them, and a clip's frames never change."""
+        key = (joints if isinstance(joints, str) else tuple(joints), root)
+        known = self.__dict__.setdefault("_states", {})
+        if key not in known:
+            q, names = states(self.skeleton, self.quaternions, joints, root)
+            q = q.view()
+            q.flags.writeable = False
+            known[key] = (q, names)
+        return known[key]
 
     def mirrored_states(self, joints="paper", root: str = "heading-free"):
         """Ψ*(t), computed at rotation level (works for any skeleton)."""

@@ -224,11 +224,13 @@ def pose_states(clip) -> np.ndarray:
     return direction_states(clip)[pose_frames(clip)].astype(np.float32)
 
 
-def clip_analysis(clip) -> dict:
+def clip_analysis(clip, spectra=None) -> dict:
     """What ingest computes for each clip, in the worker: its motifs, pose
     states and, for a gait, its symmetry figures (else None), as data a worker
-    can send back."""
+    can send back. ``spectra``: the clip's stored spectrum, which the motifs are
+    then read from (as the clip page and ``bmsdb motifs`` on an archive clip read
+    them) instead of computing Z and Z* a second time."""
     from .motifs import analyse_clip
     from .symmetry import clip_gait_figures
-    return {"motifs": analyse_clip(clip), "index_states": pose_states(clip),
+    return {"motifs": analyse_clip(clip, spectra=spectra), "index_states": pose_states(clip),
             "symmetry": clip_gait_figures(clip)}
