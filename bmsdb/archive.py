@@ -166,10 +166,19 @@ def _executor(workers: int, executor: Executor | None):
         # database connections) and open their files after starting.
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(["bmsdb.archive", "bmsdb.poses", "bmsdb.io._amc_scan"])
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                                 initializer=_start_worker) as pool:
             yield pool
     else:
         yield _InlineExecutor()
+
+
+def _start_worker() -> None:
+    """One compiled-kernel thread per worker: the workers already fill the cores,
+    and a kernel's second thread then mostly spins at its barriers (OpenMP waits
+    busily), which cost 12x the CPU of one thread on a state sequence of a clip."""
+    import numba
+    numba.set_num_threads(1)
 
 
 def _window(workers: int, executor: Executor | None) -> int:
@@ -520,8 +529,8 @@ class Archive:
                         payload_sha256=result["payload_sha256"], fps=result["fps"],
                         frames=result["frames"], source=job.source, h5_path=relpath,
                         metadata=job.metadata, skeleton=skeleton, format=result["format"])
-                    store_motifs(s, row.id, result["motifs"])  # the same transaction
-                    store_symmetry(s, row.id, result.get("symmetry"))
+                    store_motifs(s, row.id, result["motifs"], new=True)  # the same transaction
+                    store_symmetry(s, row.id, result.get("symmetry"), new=True)
                     added.append({"clip": job.name, "id": row.id, "file": job.path,
                                   "frames": row.frames, "fps": row.fps,
                                   "motifs": len(result["motifs"].findings)})

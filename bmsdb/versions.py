@@ -11,7 +11,8 @@ __version__ = "0.1.0"
 #: version back to 1 is still read.
 FORMAT_VERSIONS: dict[str, int] = {
     "bmsdb-archive": 1,        # archive.json
-    "bmsdb-clip": 3,           # one HDF5 file per clip (2: any source format; 3: /spectra)
+    "bmsdb-clip": 4,           # one HDF5 file per clip (2: any source format; 3: /spectra;
+                               # 4: each group's attributes in one JSON header)
     "bmsdb-pose-index": 1,     # index/pose.json + pose.faiss + pose-states.npy
     "bmsdb-descriptors": 1,    # index/descriptors-*.json + .faiss
     "bmsdb-motion-graph": 2,   # bmsdb graph build's JSON (2: clips retargeted across rigs)

@@ -1,6 +1,8 @@
 """The HDF5 clip file: layout, exact round trip, versions, derived data."""
 from __future__ import annotations
 
+import json
+
 import h5py
 import numpy as np
 import pytest
@@ -45,15 +47,19 @@ def test_layout_versions_chunks_and_compression(walk_file):
         q = h5["quaternions"]
         assert q.shape == (clip.frames, len(clip.skeleton.names), 4)
         assert q.compression == "gzip" and q.shuffle and q.chunks[1:] == q.shape[1:]
-        assert h5["motion"].attrs["encoding"] == "decimal"
+        # version 4: each group's attributes are one JSON header beside format_version
+        root, motion, skeleton = (json.loads(h5[g].attrs["header"]) for g in
+                                  ("/", "/motion", "/skeleton"))
+        assert set(h5.attrs) == {"format", "format_version", "header"}
+        assert set(h5["motion"].attrs) == set(h5["skeleton"].attrs) == {"format_version", "header"}
+        assert motion["encoding"] == "decimal" and motion["angle_unit"] == "deg"
+        assert motion["layout"][0][0] == "root" and motion["extras"] == clip.motion.extras
         assert h5["motion/mantissa"].shape == clip.motion.values.shape
-        assert h5["translation"].shape == (clip.frames, 3)
-        assert h5["translation"].attrs["unit"] == "m"
+        assert h5["translation"].shape == (clip.frames, 3) and root["translation_unit"] == "m"
         assert h5["quaternions"].attrs["components"] == "w x y z"
-        assert h5["motion"].attrs["angle_unit"] == "deg"
-        assert h5["skeleton"].attrs["metres_per_unit"] == pytest.approx(0.0254 / 0.45)
+        assert skeleton["metres_per_unit"] == pytest.approx(0.0254 / 0.45)
         assert h5["skeleton/text"].asstr()[()] == (FIXTURES / "07.asf").read_text()
-        assert h5.attrs["fps"] == 120.0
+        assert root["fps"] == 120.0 and root["metadata"] == clip.metadata
 
 
 @pytest.mark.parametrize("storage", ["float32", "none"])

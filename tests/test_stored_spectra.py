@@ -3,6 +3,7 @@ with a direct computation on real clips, stays linear in a long take's length,
 serves motif analysis, pictures and check/repair, and older archives gain it."""
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -232,9 +233,9 @@ def test_ingest_stores_the_spectrum_and_files_stay_within_their_text(archive_roo
             path = archive.clip_path(name)
             assert path.stat().st_size <= source.stat().st_size
             with ClipFile(path) as f:
-                assert f.version == 3 and f.quaternion_storage == "none"
+                assert f.version == 4 and f.quaternion_storage == "none"
                 stored = f.read_spectra()
-                attrs = dict(f._h5["spectra"].attrs)
+                attrs = json.loads(f._h5["spectra"].attrs["header"])
             assert attrs["metric"] == "paper" and attrs["joints"] == "paper"
             assert attrs["root"] == "heading-free" and attrs["step_deg"] == PARAMS.step_deg
             fresh = clip_stored_spectra(archive.load_clip(name))
@@ -298,6 +299,35 @@ def test_the_check_recomputes_an_even_sample():
     rows = list(range(20))
     assert sample_rows(rows, 8) == [0, 3, 5, 8, 11, 14, 16, 19]
     assert sample_rows(rows[:5], 8) == rows[:5]
+
+
+def test_the_format_3_archive_opens_reads_and_queries(tmp_path):
+    """Clip files whose groups keep each field as its own attribute (format 3)."""
+    root = copy_of(FIXTURES / "archive-v3", tmp_path)
+    (root / "tmp").mkdir(exist_ok=True)
+    with Archive.open(root) as archive:
+        assert sorted(c["name"] for c in archive.list_clips()) == ["002_01", "09_06"]
+        assert archive.list_clips([("name", "09_06")])[0]["metadata"]["description"]
+        for name, source in (("09_06", CMU / "09_06.amc"), ("002_01", BVH)):
+            with ClipFile(archive.clip_path(name)) as f:
+                assert f.version == 3 and "header" not in f._h5.attrs
+                stored = f.read_spectra()
+                assert f.skeleton_format == ("asf" if name == "09_06" else "bvh")
+                assert name == "09_06" or f.read_options["unit"] in ("cm", "m", "inch", "mm")
+            clip = archive.load_clip(name)
+            original = bmsdb.read_clip(source)
+            assert np.array_equal(clip.motion.values, original.motion.values)
+            assert np.array_equal(clip.quaternions, original.quaternions)
+            assert clip.motion.layout == original.motion.layout
+            assert clip.motion.extras == original.motion.extras
+            fresh = clip_stored_spectra(clip)
+            for got, want in zip(stored.arrays().values(), fresh.arrays().values()):
+                assert np.array_equal(got, want)
+            assert stored.params == fresh.params and stored.joint_names == fresh.joint_names
+        assert {r["clip"] for r in motif_query(archive, "path_repetition")} >= {"002_01"}
+        hits = phrase_query(archive, "002_01", 0, 60)
+        assert hits and hits[0].clip == "002_01" and 60 <= hits[0].start < 80
+        assert archive.check().ok
 
 
 def test_the_format_2_archive_opens_queries_and_gains_spectra(tmp_path):

@@ -114,22 +114,41 @@ class PoseIndex:
 
     def add_clip(self, clip_id: int, name: str, states: np.ndarray, fps: float, frames: int) -> int:
         """Add a clip's analysis-frame states (M, J, 4). Returns M."""
+        return self.add_clips([(clip_id, name, states, fps, frames)])
+
+    def add_clips(self, clips) -> int:
+        """Add clips, (clip id, name, states (M, J, 4), fps, frames) each, in one
+        faiss call and one copy of the states: clip by clip, the states array was
+        copied whole for every clip (quadratic in an archive of thousands). The
+        index ends as adding them one by one leaves it. Returns the frames added."""
         from ..spectra.metrics import embed
-        if clip_id in self.entries:
-            self.remove_clip(clip_id)
-        if states.shape[1:] != (len(self.joint_names), 4):
-            raise ParameterError(f"clip {name!r} states have shape {states.shape}; the index "
-                                 f"holds {len(self.joint_names)} joints", clip=name)
-        if not self.trained:
-            raise StoreError("the pose index is not trained yet; rebuild it", clip=name)
-        m = states.shape[0]
-        vectors = embed(states, dtype=np.float32)
-        self.index.add_with_ids(vectors, frame_id(clip_id, np.arange(m)))
-        self.entries[clip_id] = ClipEntry(int(clip_id), name, float(fps), int(frames),
-                                          self.states.shape[0], m)
-        self.states = np.concatenate([self.states, states.astype(np.float32)])
+        clips = list(clips)
+        for clip_id, name, states, _, _ in clips:
+            if states.shape[1:] != (len(self.joint_names), 4):
+                raise ParameterError(f"clip {name!r} states have shape {states.shape}; the "
+                                     f"index holds {len(self.joint_names)} joints", clip=name)
+            if not self.trained:
+                raise StoreError("the pose index is not trained yet; rebuild it", clip=name)
+        if len({c[0] for c in clips}) != len(clips):
+            raise ParameterError("a clip is added twice to the pose index")
+        for clip_id, *_ in clips:
+            if clip_id in self.entries:
+                self.remove_clip(clip_id)
+        if not clips:
+            return 0
+        offset = self.states.shape[0]
+        ids = []
+        for clip_id, name, states, fps, frames in clips:
+            m = states.shape[0]
+            self.entries[clip_id] = ClipEntry(int(clip_id), name, float(fps), int(frames),
+                                              offset, m)
+            ids.append(frame_id(clip_id, np.arange(m)))
+            offset += m
+        added = np.concatenate([np.asarray(c[2], np.float32) for c in clips])
+        self.index.add_with_ids(embed(added, dtype=np.float32), np.concatenate(ids))
+        self.states = np.concatenate([self.states, added])
         self._read = None
-        return m
+        return int(added.shape[0])
 
     def remove_clip(self, clip_id: int) -> int:
         """Remove a clip's frames; returns how many faiss removed."""

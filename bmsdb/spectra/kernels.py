@@ -79,15 +79,21 @@ def lag_similarity_sums(a, b, w, max_lag, squared, out):  # pragma: no cover - c
     """out[k] = Σ_i sim(a[i], b[i + k]) for k = 0..max_lag: sums along the k-th
     upper diagonal of the similarity of A and B, without the matrix.
     sim = Σ_j w[j]·|a·b| (paper) or Σ_j w[j]·(a·b)² (``squared``, chordal).
-    a, b (N, J, 4) float64; out (max_lag + 1,) float64."""
-    n, n_joints = a.shape[0], a.shape[1]
+    a, b (J, 4, N) float64 (frames last, so the loop over frames reads
+    contiguous values and vectorises); out (max_lag + 1,) float64."""
+    n_joints, n = a.shape[0], a.shape[2]
     for k in prange(max_lag + 1):
         total = 0.0
-        for i in range(n - k):
+        for j in range(n_joints):
+            a0, a1, a2, a3 = a[j, 0], a[j, 1], a[j, 2], a[j, 3]
+            b0, b1, b2, b3 = b[j, 0, k:], b[j, 1, k:], b[j, 2, k:], b[j, 3, k:]
             s = 0.0
-            for j in range(n_joints):
-                d = (a[i, j, 0] * b[i + k, j, 0] + a[i, j, 1] * b[i + k, j, 1]
-                     + a[i, j, 2] * b[i + k, j, 2] + a[i, j, 3] * b[i + k, j, 3])
-                s += w[j] * (d * d if squared else abs(d))
-            total += s
+            if squared:
+                for i in range(uint64(n - k)):
+                    d = a0[i] * b0[i] + a1[i] * b1[i] + a2[i] * b2[i] + a3[i] * b3[i]
+                    s += d * d
+            else:
+                for i in range(uint64(n - k)):
+                    s += abs(a0[i] * b0[i] + a1[i] * b1[i] + a2[i] * b2[i] + a3[i] * b3[i])
+            total += w[j] * s
         out[k] = total

@@ -270,14 +270,18 @@ def lag_profiles(q, *, twins=None, metric: str = "paper", weights=None,
     counts = n - np.arange(max_lag + 1)
     squared = metric == "chordal"
 
+    def frames_last(x):
+        return np.ascontiguousarray(x.transpose(1, 2, 0))
+
     def sums(a, b):
         out = np.empty(max_lag + 1)
         kernels.lag_similarity_sums(a, b, w, max_lag, squared, out)
         return out
 
-    z = sums(q, q) / counts
+    qt = frames_last(q)
+    z = sums(qt, qt) / counts
     zs = None
     if twins is not None:
-        qm = np.ascontiguousarray(mirror_states(q, check_twins(twins, n_joints)))
-        zs = (sums(q, qm) + sums(qm, q)) / (2.0 * counts)
+        qm = frames_last(mirror_states(q, check_twins(twins, n_joints)))
+        zs = (sums(qt, qm) + sums(qm, qt)) / (2.0 * counts)
     return LagProfiles(z, zs)

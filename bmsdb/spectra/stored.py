@@ -45,8 +45,9 @@ from ..motifs import MAX_ANALYSIS_FRAMES, MotifParams, analysis_frames
 from .matrices import bilateral_spectra, spectrum_tiles
 from .metrics import distance_from_angle, equivalent_angle
 
-#: Version of the stored layout (the clip-file format that introduced it).
-LAYOUT_VERSION = 3
+#: Version of the stored layout (the clip-file format that introduced it; 4: its
+#: attributes in one JSON header, :mod:`bmsdb.store.hdf5`).
+LAYOUT_VERSION = 4
 #: The code of a band cell past the clip's end.
 NO_PAIR = np.iinfo(np.uint16).max
 #: Rows of the band computed at once (rows × (rows + W) values of each spectrum).

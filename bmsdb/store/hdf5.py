@@ -111,17 +111,17 @@ def write_clip_file(path, clip: Clip, *, skeleton_text: str, content_sha256: str
     payload = payload_sha256(header, motion.values, quats, translation, skeleton_text)
     try:
         with _in_memory_file() as h5:
-            h5.attrs.update({"format": FORMAT, "format_version": FORMAT_VERSION,
-                             "name": clip.name, "fps": clip.fps, "frames": motion.frames,
+            h5.attrs.update({"format": FORMAT, "format_version": FORMAT_VERSION})
+            _set_header(h5, {"name": clip.name, "fps": clip.fps, "frames": motion.frames,
                              "source_format": _MOTION_FORMAT.get(skeleton_format, skeleton_format),
                              "content_sha256": content_sha256, "payload_sha256": payload,
-                             "source": clip.source or "",
-                             "metadata": _json(clip.metadata), "created_by": created_by})
+                             "source": clip.source or "", "metadata": clip.metadata,
+                             "created_by": created_by, "translation_unit": "m"})
             _write_motion(h5.create_group("motion"), motion)
             if quats is not None:
                 _dataset(h5, "quaternions", quats).attrs.update(
                     {"components": "w x y z", "frame": "parent-relative, w >= 0"})
-            _dataset(h5, "translation", translation).attrs["unit"] = "m"
+            _dataset(h5, "translation", translation)
             _write_skeleton(h5.create_group("skeleton"), clip.skeleton, skeleton_text,
                             skeleton_format, options)
             h5.create_group("derived").attrs["format_version"] = FORMAT_VERSION
@@ -159,12 +159,12 @@ def write_file_bytes(path, data: bytes) -> None:
 
 def _write_motion(group: h5py.Group, motion: Motion) -> None:
     encoded = encode_decimal(motion.values)
-    group.attrs.update({
-        "format_version": FORMAT_VERSION,
+    group.attrs["format_version"] = FORMAT_VERSION
+    _set_header(group, {
         "encoding": "decimal" if encoded is not None else "float64",
-        "layout": _json([[bone, list(dofs)] for bone, dofs in motion.layout]),
+        "layout": [[bone, list(dofs)] for bone, dofs in motion.layout],
         "angle_unit": motion.angle_unit, "translation_unit": "source length units",
-        "first_frame": motion.first_frame, "extras": _json(motion.extras)})
+        "first_frame": motion.first_frame, "extras": motion.extras})
     if encoded is None:
         _dataset(group, "values", motion.values)
         return
@@ -176,11 +176,11 @@ def _write_motion(group: h5py.Group, motion: Motion) -> None:
 
 def _write_skeleton(group: h5py.Group, skeleton: Skeleton, text: str, skeleton_format: str,
                     options: dict) -> None:
-    group.attrs.update({"format_version": FORMAT_VERSION, "name": skeleton.name,
-                        "format": skeleton_format, "text_sha256": sha256_text(text),
-                        "options": _json(options), "unit": skeleton.unit,
-                        "metres_per_unit": skeleton.metres_per_unit, "up": skeleton.up,
-                        "rig": skeleton.rig})
+    group.attrs["format_version"] = FORMAT_VERSION
+    _set_header(group, {"name": skeleton.name, "format": skeleton_format,
+                        "text_sha256": sha256_text(text), "options": options,
+                        "unit": skeleton.unit, "metres_per_unit": skeleton.metres_per_unit,
+                        "up": skeleton.up, "rig": skeleton.rig})
     group.create_dataset("text", data=text, dtype=h5py.string_dtype())
     group.create_dataset("joint_names", data=list(skeleton.names), dtype=h5py.string_dtype())
 
@@ -198,10 +198,11 @@ def spectra_sha256(spectra: StoredSpectra) -> str:
 def _write_spectra(h5: h5py.Group, spectra: StoredSpectra) -> None:
     p = spectra.params
     group = h5.create_group("spectra", track_order=True)
-    group.attrs.update({
-        "format_version": SPECTRA_LAYOUT, "kind": "bilateral", "metric": p.metric,
-        "joints": p.joints, "root": p.root, "joint_names": _json(list(spectra.joint_names)),
-        "params": _json(p.to_dict()), "fps": spectra.fps, "clip_frames": spectra.clip_frames,
+    group.attrs["format_version"] = SPECTRA_LAYOUT
+    _set_header(group, {
+        "kind": "bilateral", "metric": p.metric,
+        "joints": p.joints, "root": p.root, "joint_names": list(spectra.joint_names),
+        "params": p.to_dict(), "fps": spectra.fps, "clip_frames": spectra.clip_frames,
         "analysis_frames": int(spectra.frames.size), "rate": spectra.rate,
         "width": spectra.width, "block": spectra.block,
         "angle": "theta = 2*arccos(1 - D), degrees" if p.metric == "paper"
@@ -212,6 +213,29 @@ def _write_spectra(h5: h5py.Group, spectra: StoredSpectra) -> None:
     for name, array in spectra.arrays().items():
         where, _, leaf = name.rpartition("/")
         _dataset(group.require_group(where) if where else group, leaf, array)
+
+
+def _set_header(group: h5py.Group, header: dict) -> None:
+    """A group's attributes as one JSON ``header`` (version 4): HDF5 pays about
+    0.2 ms for each attribute it creates, and a clip had 48 of them."""
+    group.attrs["header"] = _json(header)
+
+
+#: Attributes that versions 1-3 kept as JSON text, and a version-4 header holds
+#: as JSON values.
+_JSON_ATTRS = frozenset({"metadata", "layout", "extras", "options", "joint_names", "params"})
+
+
+def group_attrs(group) -> dict:
+    """What a group of a clip file says, one dict whatever the version: its
+    ``header`` (version 4) with ``format_version``, or its attributes (1-3), the
+    JSON ones parsed."""
+    a = group.attrs
+    if "header" in a:
+        out = json.loads(a["header"])
+        out["format_version"] = a.get("format_version")
+        return out
+    return {k: json.loads(v) if k in _JSON_ATTRS else v for k, v in a.items()}
 
 
 def _dataset(group: h5py.Group, name: str, data: np.ndarray) -> h5py.Dataset:
@@ -291,6 +315,7 @@ class ClipFile:
             if self._h5.attrs.get("format") != FORMAT:
                 raise StoreError("not a bmsdb clip file", file=self.path)
             self.version = check_format_version(self._h5, self.path)
+            self._root = group_attrs(self._h5)
             for group in (self._group("motion"), self._group("skeleton"),
                           self._group("derived")):
                 check_format_version(group, self.path)
@@ -322,35 +347,39 @@ class ClipFile:
     # ---- what the root says -------------------------------------------------
     @property
     def attrs(self) -> dict:
-        return dict(self._h5.attrs)
+        """What the root says (:func:`group_attrs`), with ``format``."""
+        return {"format": self._h5.attrs.get("format"), **self._root}
+
+    def _attrs_of(self, name: str) -> dict:
+        return group_attrs(self._group(name))
 
     @property
     def name(self) -> str:
-        return str(self._h5.attrs["name"])
+        return str(self._root["name"])
 
     @property
     def fps(self) -> float:
-        return float(self._h5.attrs["fps"])
+        return float(self._root["fps"])
 
     @property
     def frames(self) -> int:
-        return int(self._h5.attrs["frames"])
+        return int(self._root["frames"])
 
     @property
     def content_sha256(self) -> str:
-        return str(self._h5.attrs["content_sha256"])
+        return str(self._root["content_sha256"])
 
     @property
     def recorded_payload_sha256(self) -> str:
-        return str(self._h5.attrs["payload_sha256"])
+        return str(self._root["payload_sha256"])
 
     @property
     def source(self) -> str | None:
-        return str(self._h5.attrs.get("source", "")) or None
+        return str(self._root.get("source", "")) or None
 
     @property
     def metadata(self) -> dict:
-        return json.loads(self._h5.attrs.get("metadata", "{}"))
+        return dict(self._root.get("metadata", {}))
 
     @property
     def quaternion_storage(self) -> str:
@@ -360,8 +389,8 @@ class ClipFile:
     # ---- arrays ------------------------------------------------------------
     def read_motion(self) -> Motion:
         g = self._group("motion")
-        a = g.attrs
-        layout = tuple((bone, tuple(dofs)) for bone, dofs in json.loads(a["layout"]))
+        a = group_attrs(g)
+        layout = tuple((bone, tuple(dofs)) for bone, dofs in a["layout"])
         encoding = str(a["encoding"])
         try:
             if encoding == "decimal":
@@ -374,7 +403,7 @@ class ClipFile:
         except (KeyError, OSError) as exc:
             raise StoreError(f"cannot read /motion: {exc}", file=self.path) from None
         if "extras" in a:
-            extras = json.loads(a["extras"])
+            extras = dict(a["extras"])
         else:  # version 1 kept an AMC's header in attributes of its own
             extras = {"comments": json.loads(a.get("comments", "[]"))}
             if str(a.get("asf_header", "")):
@@ -402,24 +431,24 @@ class ClipFile:
 
     @property
     def skeleton_sha256(self) -> str:
-        a = self._group("skeleton").attrs
+        a = self._attrs_of("skeleton")
         return str(a["text_sha256"] if "text_sha256" in a else a["asf_sha256"])
 
     @property
     def skeleton_format(self) -> str:
-        return str(self._group("skeleton").attrs.get("format", "asf"))
+        return str(self._attrs_of("skeleton").get("format", "asf"))
 
     @property
     def source_format(self) -> str:
-        return str(self._h5.attrs.get("source_format", "amc"))
+        return str(self._root.get("source_format", "amc"))
 
     @property
     def read_options(self) -> dict:
-        return json.loads(self._group("skeleton").attrs.get("options", "{}"))
+        return dict(self._attrs_of("skeleton").get("options", {}))
 
     @property
     def skeleton_name(self) -> str:
-        return str(self._group("skeleton").attrs["name"])
+        return str(self._attrs_of("skeleton")["name"])
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -473,9 +502,9 @@ class ClipFile:
         group = self._h5.get("spectra")
         if group is None:
             return None
-        a = group.attrs
+        a = group_attrs(group)
         known = SpectraParams.__dataclass_fields__
-        params = SpectraParams(**{k: v for k, v in json.loads(a["params"]).items() if k in known})
+        params = SpectraParams(**{k: v for k, v in a["params"].items() if k in known})
         arrays = {name: self._read(group[name]) for name in
                   ("frames", "band/z", "band/zs", "coarse/z_mean", "coarse/zs_mean",
                    "coarse/z_min", "coarse/zs_min")}
@@ -483,7 +512,7 @@ class ClipFile:
                                 int(a["block"]), arrays["coarse/z_mean"],
                                 arrays["coarse/zs_mean"], arrays["coarse/z_min"],
                                 arrays["coarse/zs_min"], float(a["fps"]), int(a["clip_frames"]),
-                                tuple(json.loads(a["joint_names"])), params)
+                                tuple(a["joint_names"]), params)
         if verify and spectra_sha256(spectra) != str(a.get("codes_sha256", "")):
             raise IntegrityError("the stored spectrum does not match the hash recorded with it",
                                  file=self.path, clip=self.name)

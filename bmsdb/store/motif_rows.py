@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Iterator
 
 import numpy as np
-from sqlalchemy import delete, select
+from sqlalchemy import delete, insert, select
 from sqlalchemy.orm import Session
 
 from .models import Clip, Descriptor, MotifLabel, Segment
@@ -14,29 +14,36 @@ from .models import Clip, Descriptor, MotifLabel, Segment
 DESCRIPTOR_KIND = "motif-v1"
 
 
-def store_motifs(session: Session, clip_id: int, result) -> None:
+def store_motifs(session: Session, clip_id: int, result, new: bool = False) -> None:
     """Replace a clip's segments, motif labels and descriptors (the caller commits).
-    ``result`` is a :class:`bmsdb.motifs.MotifResult`. Each label is attached to
-    the segment holding its start."""
-    for table in (MotifLabel, Descriptor, Segment):
-        session.execute(delete(table).where(table.clip_id == clip_id))
-    segments = []
-    for (a, b), vector in zip(result.segments, result.segment_descriptors):
-        row = Segment(clip_id=clip_id, start_frame=int(a), end_frame=int(b))
-        session.add(row)
-        segments.append(row)
-    session.flush()
-    for row, vector in zip(segments, result.segment_descriptors):
-        session.add(Descriptor(clip_id=clip_id, segment_id=row.id, kind=DESCRIPTOR_KIND,
-                               vector=np.asarray(vector, np.float32).tobytes()))
-    session.add(Descriptor(clip_id=clip_id, segment_id=None, kind=DESCRIPTOR_KIND,
-                           vector=np.asarray(result.clip_descriptor, np.float32).tobytes()))
+    ``result`` is a :class:`bmsdb.motifs.MotifResult`; ``new``: the clip's row was
+    just added, so there is nothing to replace. Each label is attached to the
+    segment holding its start. Rows go in as bulk inserts (an ORM object each cost
+    more than the clip's HDF5 write), in the order that gives the ids as before."""
+    if not new:
+        for table in (MotifLabel, Descriptor, Segment):
+            session.execute(delete(table).where(table.clip_id == clip_id))
+    spans = [(int(a), int(b)) for a, b in result.segments]
+    ids = []
+    if spans:
+        ids = list(session.scalars(
+            insert(Segment).returning(Segment.id, sort_by_parameter_order=True),
+            [{"clip_id": clip_id, "start_frame": a, "end_frame": b} for a, b in spans]))
+    vectors = [{"clip_id": clip_id, "segment_id": id_, "kind": DESCRIPTOR_KIND,
+                "vector": np.asarray(vector, np.float32).tobytes()}
+               for id_, vector in zip(ids, result.segment_descriptors)]
+    vectors.append({"clip_id": clip_id, "segment_id": None, "kind": DESCRIPTOR_KIND,
+                    "vector": np.asarray(result.clip_descriptor, np.float32).tobytes()})
+    session.execute(insert(Descriptor), vectors)
+    labels = []
     for f in result.findings:
-        seg = next((s for s in segments if s.start_frame <= f.start < s.end_frame), None)
-        session.add(MotifLabel(clip_id=clip_id, segment_id=None if seg is None else seg.id,
-                               motif=f.motif, start_frame=int(f.start), end_frame=int(f.end),
-                               score=float(f.score), partner_start=f.partner_start,
-                               partner_end=f.partner_end, period=f.period))
+        seg = next((id_ for id_, (a, b) in zip(ids, spans) if a <= f.start < b), None)
+        labels.append({"clip_id": clip_id, "segment_id": seg, "motif": f.motif,
+                       "start_frame": int(f.start), "end_frame": int(f.end),
+                       "score": float(f.score), "partner_start": f.partner_start,
+                       "partner_end": f.partner_end, "period": f.period})
+    if labels:
+        session.execute(insert(MotifLabel), labels)
 
 
 def stored_descriptors(session: Session, clip_ids=None) -> Iterator[tuple[str, int, np.ndarray]]:

@@ -2,7 +2,7 @@
 ``ls --sort symmetry``, ``bmsdb symmetry --archive`` and the clip page (all their SQL)."""
 from __future__ import annotations
 
-from sqlalchemy import delete, select
+from sqlalchemy import delete, insert, select
 from sqlalchemy.orm import Session
 
 from .models import Clip, SymmetryFigures
@@ -12,12 +12,15 @@ def _legs(document: dict) -> float | None:
     return next((p["symmetry"] for p in document.get("parts", []) if p["part"] == "legs"), None)
 
 
-def store_symmetry(session: Session, clip_id: int, document: dict | None) -> None:
-    """Replace a clip's symmetry row (the caller commits); None (no gait) removes it."""
-    session.execute(delete(SymmetryFigures).where(SymmetryFigures.clip_id == clip_id))
+def store_symmetry(session: Session, clip_id: int, document: dict | None,
+                   new: bool = False) -> None:
+    """Replace a clip's symmetry row (the caller commits); None (no gait) removes it.
+    ``new``: the clip's row was just added, so there is nothing to replace."""
+    if not new:
+        session.execute(delete(SymmetryFigures).where(SymmetryFigures.clip_id == clip_id))
     if document is not None:
-        session.add(SymmetryFigures(clip_id=clip_id, symmetry=_legs(document),
-                                    document=document))
+        session.execute(insert(SymmetryFigures), [{"clip_id": clip_id, "symmetry": _legs(document),
+                                                   "document": document}])
 
 
 def stored_symmetry(session: Session, names=None) -> dict[str, dict]:
