@@ -919,8 +919,9 @@ def resolve_rig(names, parents, offsets, end_sites, spec: RigSpec | None = None,
     recognised by its joint names is used (``builtin=False`` turns that off). Then
     twins come from the names, roles from names and structure, reflections from
     the rest pose; where the rest pose leaves a tie, ``global_rotations`` (N, J, 3, 3,
-    the clip's global frames, optional) break it by the heading-free motion
-    estimate, else the preference order S_w, −I, diagonal decides.
+    the clip's global frames, optional; or a function giving them, called only
+    when there is a tie) break it by the heading-free motion estimate, else the
+    preference order S_w, −I, diagonal decides.
     (J,), (J,), (J, 3), (J, 3) -> Rig."""
     names = tuple(names)
     parents = np.asarray(parents, dtype=np.int64)
@@ -930,6 +931,53 @@ def resolve_rig(names, parents, offsets, end_sites, spec: RigSpec | None = None,
     if parents.shape != (n,) or offsets.shape != (n, 3) or end_sites.shape != (n, 3):
         raise ParameterError(f"a rig needs (J,) names and parents and (J, 3) offsets and end "
                              f"sites, got {n}, {parents.shape}, {offsets.shape}, {end_sites.shape}")
+    if spec is None:  # the rest pose alone decides it: the same for every take of a rig
+        key = (names, parents.tobytes(), offsets.tobytes(), end_sites.tobytes(), builtin,
+               tolerance)
+        rest = _REST_RIGS.get(key)
+        if rest is None:
+            rest = _REST_RIGS[key] = _rest_rig(names, parents, offsets, end_sites, None,
+                                               builtin, tolerance)
+            while len(_REST_RIGS) > 64:
+                _REST_RIGS.pop(next(iter(_REST_RIGS)))
+    else:
+        rest = _rest_rig(names, parents, offsets, end_sites, spec, builtin, tolerance)
+    spec, twins, twin_source, roles, role_source, candidates, ambiguous, reflections, \
+        mirror_source, roles_idx, frame = rest
+    twins, ambiguous, frame = twins.copy(), ambiguous.copy(), frame.copy()
+    reflections, mirror_source = reflections.copy(), list(mirror_source)
+    if global_rotations is not None and any(s == "default" for s in mirror_source):
+        if callable(global_rotations):
+            global_rotations = global_rotations()
+        headings, world = None, None
+        if "root" in roles_idx:
+            r = roles_idx["root"]
+            headings = _headings(global_rotations, r, frame)
+            world = np.array([k in _ancestors(parents, r)[1:] for k in range(n)])
+        means = motion_reflection_means(global_rotations, twins, headings, world_joints=world)
+        mirrored_as_world = _mirrored_as_world(parents, reflections)
+        for k in range(n):
+            if mirror_source[k] == "default" and twins[k] >= k and not mirrored_as_world[k]:
+                reflections[k] = _closest(candidates[k], means[k])
+                reflections[twins[k]] = reflections[k].T
+                mirror_source[k] = mirror_source[twins[k]] = "motion"
+        frame = _root_frame_of(roles_idx, names, parents, offsets, twins, reflections)
+    return Rig(name=(spec.name if spec is not None and spec.name else "from names"),
+               names=names, twins=twins, roles=dict(roles), reflections=reflections,
+               root_frame=frame, ambiguous=ambiguous,
+               asymmetry=offset_asymmetry(parents, offsets, twins, reflections),
+               twin_source=tuple(twin_source), role_source=dict(role_source),
+               mirror_source=tuple(mirror_source), spec=spec)
+
+
+#: What the rest pose alone gives of a rig with no rig file, by its skeleton: an
+#: ingest reads thousands of takes of one rig.
+_REST_RIGS: dict = {}
+
+
+def _rest_rig(names, parents, offsets, end_sites, spec, builtin, tolerance) -> tuple:
+    """The part of :func:`resolve_rig` that the motion does not enter."""
+    n = len(names)
     if spec is None and builtin:
         spec = match_builtin(names)
     twins = find_twins(names)
@@ -958,26 +1006,8 @@ def resolve_rig(names, parents, offsets, end_sites, spec: RigSpec | None = None,
     index = {nm: k for k, nm in enumerate(names)}
     roles_idx = {r: index[j] for r, j in roles.items()}
     frame = _root_frame_of(roles_idx, names, parents, offsets, twins, reflections)
-    if global_rotations is not None and any(s == "default" for s in mirror_source):
-        headings, world = None, None
-        if "root" in roles_idx:
-            r = roles_idx["root"]
-            headings = _headings(global_rotations, r, frame)
-            world = np.array([k in _ancestors(parents, r)[1:] for k in range(n)])
-        means = motion_reflection_means(global_rotations, twins, headings, world_joints=world)
-        mirrored_as_world = _mirrored_as_world(parents, reflections)
-        for k in range(n):
-            if mirror_source[k] == "default" and twins[k] >= k and not mirrored_as_world[k]:
-                reflections[k] = _closest(candidates[k], means[k])
-                reflections[twins[k]] = reflections[k].T
-                mirror_source[k] = mirror_source[twins[k]] = "motion"
-        frame = _root_frame_of(roles_idx, names, parents, offsets, twins, reflections)
-    return Rig(name=(spec.name if spec is not None and spec.name else "from names"),
-               names=names, twins=twins, roles=roles, reflections=reflections,
-               root_frame=frame, ambiguous=ambiguous,
-               asymmetry=offset_asymmetry(parents, offsets, twins, reflections),
-               twin_source=tuple(twin_source), role_source=role_source,
-               mirror_source=tuple(mirror_source), spec=spec)
+    return (spec, np.asarray(twins), tuple(twin_source), roles, role_source, candidates,
+            ambiguous, reflections, tuple(mirror_source), roles_idx, frame)
 
 
 def _mirrored_as_world(parents, reflections) -> np.ndarray:

@@ -118,10 +118,11 @@ def skeleton_of_document(doc: BvhDocument, name: str, *, unit: str | None = None
     spec = parse_rig(rig, path) if isinstance(rig, str) else rig
     ties = None
     if motion is not None and motion.frames:
-        posed = plain.replace(world=world)
-        take = np.linspace(0, motion.frames - 1, min(motion.frames, 200)).astype(int)
-        ties = global_rotations(posed, local_quaternions(posed, motion.values[take],
-                                                         motion.layout, motion.angle_unit))
+        def ties():  # asked for only when the rest pose leaves a tie
+            posed = plain.replace(world=world)
+            take = np.linspace(0, motion.frames - 1, min(motion.frames, 200)).astype(int)
+            return global_rotations(posed, local_quaternions(posed, motion.values[take],
+                                                             motion.layout, motion.angle_unit))
     resolved = resolve_rig(names, parents, offsets, ends, spec, global_rotations=ties)
     skeleton = plain.replace(world=world, twins=resolved.twins, roles=resolved.roles,
                              reflections=resolved.reflections, root_frame=resolved.root_frame,

@@ -1,45 +1,52 @@
 """One HDF5 file per clip: the file format, its writer and its reader.
 
-Layout, ``format_version`` 3 (every group carries its own ``format_version``)::
+Layout, ``format_version`` 4. Every group carries its own ``format_version``
+attribute and one more, ``header``: a JSON object of the group's fields (HDF5
+pays about 0.2 ms for each attribute it creates; version 3 kept each field as an
+attribute of its own, 48 in a clip, and JSON ones as JSON text)::
 
-    /              attrs  format="bmsdb-clip", format_version, name, fps, frames,
+    /              attrs  format="bmsdb-clip", format_version, header: name, fps, frames,
                           source_format ("amc" | "bvh"), content_sha256 (of the motion
                           file's bytes), payload_sha256 (of the arrays and header
-                          below), source, metadata (JSON), created_by
-    /motion        attrs  format_version, encoding ("decimal" | "float64"), layout
-                          (JSON [[joint, [channels]], ...]), angle_unit ("deg" | "rad"),
-                          translation_unit, first_frame, extras (JSON: what the
-                          format's writer needs, e.g. an AMC's header comments)
+                          below), source, metadata (object), created_by,
+                          translation_unit ("m")
+    /motion        header encoding ("decimal" | "float64"), layout ([[joint,
+                          [channels]], ...]), angle_unit ("deg" | "rad"),
+                          translation_unit, first_frame, extras (what the format's
+                          writer needs, e.g. an AMC's header comments)
         mantissa (N, C) int, exponent (N, C) int8,         value = mantissa * 10**exponent
         exception_index (K,) int64, exception_value (K,)   flat positions kept as float64
         values (N, C) float64                              instead, when encoding="float64"
     /quaternions   (N, B, 4) w x y z, bone order of /skeleton/bone_names (absent
-                   when the archive stores none: they follow from /motion exactly)
-    /translation   (N, 3) float64, attrs unit="m"
-    /skeleton      attrs  format_version, name, format ("asf" | "bvh"), text_sha256,
-                          options (JSON: how the reader was told to read it: unit, up, rig),
-                          unit (the source's length unit), metres_per_unit, up, rig
+                   when the archive stores none: they follow from /motion exactly);
+                   attrs components, frame
+    /translation   (N, 3) float64, metres
+    /skeleton      header name, format ("asf" | "bvh"), text_sha256, options (how the
+                          reader was told to read it: unit, up, rig), unit (the
+                          source's length unit), metres_per_unit, up, rig
         text       the skeleton's source text (the ASF file; the BVH HIERARCHY), so
                    the skeleton is rebuilt exactly by the format's reader
         joint_names (J,) strings
 
     /derived       attrs  format_version
         /<kind>/<key>   attrs format_version, kind, params (JSON); the arrays
-    /spectra       (version 3) the bilateral spectrum, :mod:`bmsdb.spectra.stored`:
-                   attrs  format_version, kind="bilateral", metric, joints, root,
-                          joint_names (JSON), params (JSON: every SpectraParams
-                          field), fps, clip_frames, analysis_frames (M), rate, width
-                          (W), block, angle ("theta = 2*arccos(1 - D), degrees"),
-                          step_deg (band), max_error_deg, coarse_step_deg, no_pair
-                          (65535), codes_sha256
+    /spectra       the bilateral spectrum, :mod:`bmsdb.spectra.stored`: header
+                          kind="bilateral", metric, joints, root, joint_names,
+                          params (every SpectraParams field), fps, clip_frames,
+                          analysis_frames (M), rate, width (W), block, angle
+                          ("theta = 2*arccos(1 - D), degrees"), step_deg (band),
+                          max_error_deg, coarse_step_deg, no_pair (65535), codes_sha256
         frames (M,) int32              the analysis frames, indices of clip frames
         band/z, band/zs (M, W) uint16  round(theta/step_deg) of Z[i, i+k], Z*[i, i+k]
         coarse/z_mean, coarse/zs_mean (P, P) uint16   angle of the block mean of Z, Z*
         coarse/z_min, coarse/zs_min (P, P) uint16     least angle in the block
                                        (coarse codes in steps of coarse_step_deg)
 
-Version 2 has no /spectra (``check --repair`` adds one without touching the rest;
-the root keeps its version, and /spectra says its own). Version 1 (bmsdb 0.1,
+Version 3 (kept as ``fixtures/archive-v3``) has the same groups and arrays with
+each header field as an attribute (``/translation`` with ``unit="m"``).
+:func:`group_attrs` reads either. Version 2 has no /spectra (``check --repair``
+adds one without touching the rest; the root keeps its version, and /spectra
+says its own, 4). Version 1 (bmsdb 0.1,
 AMC only) is still read: its /skeleton has ``asf_text``, ``asf_sha256``,
 ``bone_names`` and ``length_unit``, its /motion ``asf_header`` and ``comments``
 attributes. The spectrum is not in the payload hash: it is derived, and repair
