@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, os.fspath(ROOT))
+sys.path.insert(0, os.fspath(ROOT))   # a copy of another checkout measures that one
 
 import bmsdb.archive as archive_module  # noqa: E402
 from bmsdb.index import maintenance  # noqa: E402
@@ -47,7 +47,8 @@ def timed(owner, name: str, phase: str) -> None:
 
 def time_in_worker() -> None:
     """Pool initializer: each clip's wall and CPU time, sent back in its result."""
-    archive_module._start_worker()
+    if hasattr(archive_module, "_start_worker"):  # an older checkout has none
+        archive_module._start_worker()
     real = archive_module.prepare_clip_file
 
     def prepare(job):
@@ -74,7 +75,8 @@ def main() -> int:
                                (archive_module.Archive, "_commit", "commits (driver)"),
                                (archive_module.Archive, "_update_index", "index, at the end"),
                                (maintenance, "_new_pose_index", "  index training"),
-                               (pose.PoseIndex, "add_clips", "  index adding"),
+                               (pose.PoseIndex, "add_clips" if hasattr(pose.PoseIndex, "add_clips")
+                                else "add_clip", "  index adding"),
                                (pose.PoseIndex, "save", "  index saving")]:
         timed(owner, name, phase)
     real_in_order = archive_module._in_order
@@ -84,7 +86,8 @@ def main() -> int:
         started = time.perf_counter()
         for batch in real_in_order(*a, **k):
             PHASES.setdefault("first clip back (pool start)", time.perf_counter() - started)
-            worker_times.extend(r["_worker_s"] for _, r in batch if "_worker_s" in r)
+            items = batch if isinstance(batch, list) else [batch]  # older: one at a time
+            worker_times.extend(r["_worker_s"] for _, r in items if "_worker_s" in r)
             yield batch
         PHASES["pool loop (workers and commits)"] = time.perf_counter() - started
     archive_module._in_order = in_order
