@@ -244,9 +244,10 @@ def full_disk_sweep(base: Path, work: Path) -> dict[int, str]:
     A failed ingest must leave the archive as it was (before and after check
     --repair); one that succeeded must have the clip, bit-identical, with at
     most the index (a cache) to rebuild. Returns {limit: stage it failed at}."""
-    # 60 frames: a clip file (~42 KB) larger than SQLite's 32 KB shared-memory file,
+    # 80 frames: a clip file (~38 KB) larger than SQLite's 32 KB shared-memory file,
     # so a limit can fail the clip file after the catalogue opened, yet under the index
-    clip = _short_clip(work / "in", frames=60)
+    # (60 frames were enough before clip format 4 folded the attributes: 42 KB, now 33)
+    clip = _short_clip(work / "in", frames=80)
     reference = bmsdb.read_clip(clip)
     scratch = work / "scratch"
     shutil.copytree(base, scratch)
