@@ -211,6 +211,38 @@ def test_check_reports_damaged_files_and_leaves_them(filled):
     assert "payload hash" in report.problems[0].detail and not report.ok
 
 
+def test_a_batch_whose_commit_fails_commits_its_other_clips_one_by_one(
+        archive, tmp_path, monkeypatch):
+    """Finished clips are committed together; when that transaction fails, each
+    clip is committed alone, so only the clip at fault is reported failed."""
+    from bmsdb.archive import IngestReport, prepare_clip_file
+    copies = distinct_copies("09_06", tmp_path / "copies", 3)
+    report = IngestReport(files=3)
+    jobs = archive._plan(copies, None, {}, {}, report)
+    batch = [(job, prepare_clip_file(job)) for job in jobs]
+    real_add = type(archive.catalogue).add_clip
+    tried = []
+
+    def refuses_the_second(self, session, **row):
+        tried.append(row["name"])
+        if row["name"] == copies[1].stem:
+            raise StoreError("refused for the test", clip=row["name"])
+        return real_add(self, session, **row)
+
+    monkeypatch.setattr(type(archive.catalogue), "add_clip", refuses_the_second)
+    archive._commit_each(batch, report)
+    names = [p.stem for p in copies]
+    assert tried == names[:2] + names      # the batch, then each clip alone
+    assert [c["clip"] for c in report.ingested] == [names[0], names[2]]
+    assert [f["clip"] for f in report.failed] == [names[1]]
+    assert sorted(r["name"] for r in archive.list_clips()) == [names[0], names[2]]
+    assert not list(archive.folder.temp_dir.iterdir())   # no file of the batch left aside
+    assert not (archive.root / archive.folder.clip_relpath(names[1])).exists()
+    monkeypatch.setattr(type(archive.catalogue), "add_clip", real_add)
+    archive._update_index(report)
+    assert archive.check().ok
+
+
 def test_crash_between_publishing_and_committing_leaves_an_adoptable_file(
         archive, tmp_path, monkeypatch):
     copies = distinct_copies("09_06", tmp_path / "copies", 4)
