@@ -9,7 +9,10 @@ copies of one file. Reports index build time and size, phrase-query latency
 and approximate, recall@10 of approximate against exact, and, measured beside
 it in the same run on the same data, stumpy.match (non-normalised,
 multi-dimensional) as the anchor. Goals (issue 6): approximate p50 under 100 ms,
-recall@10 >= 0.95, at least 20x faster than the anchor.
+recall@10 >= 0.95, at least 20x faster than the anchor. Issue 14: exact p50 under
+100 ms at 1.2 M frames; at 10 M frames approximate p50 under 100 ms, recall@10
+>= 0.95, and the index's resident memory (measured in a fresh process that opens
+it and runs approximate queries) under 3 GB.
 """
 from __future__ import annotations
 
@@ -87,9 +90,29 @@ def main():
     parser.add_argument("--footing", choices=("heading", "local"), default="heading",
                         help="heading: joint rotations; local: the pose index's footing "
                              "read locally (the default of query phrase)")
+    parser.add_argument("--keep", default=None,
+                        help="build the index in this folder and keep it (default: a temporary one)")
+    parser.add_argument("--reuse", default=None,
+                        help="query an index kept by --keep instead of building one")
+    parser.add_argument("--memory-of", default=None, help=argparse.SUPPRESS)   # the child run
     args = parser.parse_args()
+    if args.memory_of:
+        return memory_child(Path(args.memory_of), args.footing)
     rng = np.random.default_rng(args.seed)
+    if args.reuse:
+        folder = Path(args.reuse)
+        index = PoseIndex.open(folder)
+        twins = index.twins
+        clips = [(e.name, e.fps, e.frames, index.clip_states(c)) for c, e in sorted(index.entries.items())]
+        print(f"archive: {len(clips)} clips, {sum(c[2] for c in clips):,} frames, {index.ntotal:,} "
+              f"indexed poses at 30 Hz, {index.factory} reused from {folder}")
+    else:
+        index, clips, twins, folder = build(args, rng)
+    report_memory(folder, args.footing)
+    measure(args, rng, index, clips, twins)
 
+
+def build(args, rng):
     t = time.perf_counter()
     clips, frames, names, twins = build_archive(Path(args.cmu), args.frames, rng, args.footing)
     prepare = time.perf_counter() - t
@@ -97,7 +120,7 @@ def main():
     print(f"archive: {len(clips)} clips, {frames:,} frames ({frames / 120 / 3600:.2f} h at 120 fps), "
           f"{vectors:,} indexed poses at 30 Hz; prepared in {prepare:.1f} s")
 
-    folder = Path(tempfile.mkdtemp(prefix="bmsdb-bench-"))
+    folder = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bmsdb-bench-"))
     factory = choose_factory(vectors)
     t = time.perf_counter()
     index = PoseIndex(folder, factory, names, twins)
@@ -105,15 +128,21 @@ def main():
         sample = np.concatenate([c[3] for c in clips])[rng.choice(vectors, min(vectors, 100_000),
                                                                    replace=False)]
         index.train(embed(sample, dtype=np.float32))
-    for clip_id, (name, fps, n, states) in enumerate(clips, start=1):
-        index.add_clip(clip_id, name, states, fps, n)
+    index.add_clips((clip_id, name, states, fps, n)
+                    for clip_id, (name, fps, n, states) in enumerate(clips, start=1))
     index.save()
     build = time.perf_counter() - t
     size = sum(f.stat().st_size for f in folder.iterdir())
     print(f"index: {factory}, built and saved in {build:.1f} s, {size / 1e6:.0f} MB on disk "
           f"(faiss {(folder / 'pose.faiss').stat().st_size / 1e6:.0f} MB)")
 
-    # 2-second phrases from random places of random clips
+    return index, clips, twins, folder
+
+
+def measure(args, rng, index, clips, twins):
+    """Exact and approximate queries of 2-second phrases from random places of random
+    clips, recall, and the anchor."""
+    vectors = index.states.shape[0]
     queries = []
     while len(queries) < args.queries:
         clip_id = int(rng.integers(1, len(clips) + 1))
@@ -145,12 +174,59 @@ def main():
           f"   (nprobe {index.nprobe})")
     print(f"  recall@10 of approximate against exact: {np.mean(recalls):.3f} over {len(recalls)} queries")
 
-    anchor = stumpy_anchor(clips, queries[: args.anchor_queries], twins)
+    anchor = stumpy_anchor(clips, queries[: args.anchor_queries], twins) if args.anchor_queries else None
     if anchor is not None:
         print(f"anchor stumpy.match (non-normalised, {clips[0][3].shape[1] * 10}-dim embedding "
               f"series of {vectors:,} samples): {anchor * 1000:.0f} ms per plain 1x query")
         print(f"  approximate p50 is {anchor / np.median(approx_t):.0f}x faster "
               f"(goal >= 20x); exact p50 {anchor / np.median(exact_t):.0f}x")
+
+
+def report_memory(folder: Path, footing: str) -> None:
+    """The index's resident memory in a fresh process: after it is opened as
+    ``query phrase`` opens it, and after approximate queries (which read the
+    states with the footing and fault in faiss's lists)."""
+    import json
+    import subprocess
+    run = subprocess.run([sys.executable, __file__, "--memory-of", str(folder), "--footing", footing],
+                         capture_output=True, text=True)
+    if run.returncode != 0:
+        print(f"memory: the child run failed: {run.stderr.strip().splitlines()[-1:]}")
+        return
+    m = json.loads(run.stdout.strip().splitlines()[-1])
+    print(f"memory of the index in a fresh process (psutil; the interpreter and imports "
+          f"{m['base_rss']:.0f} MB RSS): after open RSS {m['open_rss']:.0f} MB, USS "
+          f"{m['open_uss']:.0f} MB; after {m['queries']} approximate queries RSS "
+          f"{m['query_rss']:.0f} MB, USS {m['query_uss']:.0f} MB (goal < 3 GB)")
+
+
+def memory_child(folder: Path, footing: str) -> None:
+    import json
+    import psutil
+    me = psutil.Process()
+
+    def mb():
+        info = me.memory_full_info()
+        return info.rss / 2**20, info.uss / 2**20
+    base, _ = mb()
+    index = PoseIndex.open(folder)
+    open_rss, open_uss = mb()
+    rng = np.random.default_rng(7)
+    ids = sorted(index.entries)
+    done = 0
+    while done < 10:
+        clip_id = ids[int(rng.integers(len(ids)))]
+        states = index.clip_states(clip_id)
+        if states.shape[0] < 90:
+            continue
+        s = int(rng.integers(0, states.shape[0] - 61))
+        phrase = make_phrase(states, 30.0, s, s + 61, index.twins, reflected=bool(done % 2),
+                             tempo=(0.75, 1.33), top=10, own_clip=clip_id, footing=footing)
+        search_phrase(phrase, index, exact=False)
+        done += 1
+    query_rss, query_uss = mb()
+    print(json.dumps({"base_rss": base, "open_rss": open_rss, "open_uss": open_uss,
+                      "query_rss": query_rss, "query_uss": query_uss, "queries": done}))
 
 
 def _own_frames_in_source(phrase, index, clip_id, s):

@@ -29,16 +29,14 @@ their starts lie at least s·(phrase length) apart (the matrix-profile
 convention for trivial matches is 1/4), so the cycles of a periodic phrase are
 repeats of their own. The query's own place is never a hit.
 
-Exact mode bounds every path in every clip from the paper similarities of the
-samples with every frame (the spectra's compiled kernel, float32): the
-mean along a path (for ``band``, of the best frame in each sample's band),
-lowered by the float32 error's margin, never exceeds its mean paper distance;
-paths are verified in float64 in order of that bound until no unverified one
-can enter the top K, so exact mode returns what a scan of every path in every
-clip returns (tests/naive_query.py). The bound is nearly the distance itself,
-so few paths are verified even when the K-th hit is far: natural repeats are.
-The scan keeps the lowest bounds of each tempo first and widens to every path
-under the K-th distance only when those did not settle the answer.
+Exact mode returns what a scan of every path in every clip returns
+(tests/naive_query.py), in a cascade of bounds that never exceed a path's mean
+paper distance D (see :func:`_exact_search`): a floor per path start for every
+tempo at once, from the paper similarities of a few anchor samples with every
+frame and the triangle inequality of √D, a metric; then, for the starts whose
+floor can still beat the K-th hit, the float32 bound of each of their paths
+from every sample; then float64 verification in order of bound until no
+unverified path can enter the top K.
 Approximate mode estimates the bound with a few anchor samples, over the clips
 the pose index (faiss, on the chordal embedding) names as their neighbours.
 """
@@ -403,65 +401,283 @@ class _ReadRows:
 def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[Hit]:
     """Candidates from the index, verified on the exact cross-spectrum, ranked.
 
-    Exact: the bound over every sample, on every frame, so nothing is missed.
-    Approximate: the clips the IVF/flat index names as neighbours of a few anchor
-    samples, ranked by the anchors' estimate. Either way candidates are verified
-    in order of their bound until no unverified one can enter the top K; the K
-    best come back whatever their distance unless ``max_deg`` filters them."""
+    Exact: bounds over every sample, on every frame, so nothing is missed
+    (:func:`_exact_search`). Approximate: the clips the IVF/flat index names as
+    neighbours of a few anchor samples, ranked by the anchors' estimate. Either
+    way candidates are verified in order of their bound until no unverified one
+    can enter the top K; the K best come back whatever their distance unless
+    ``max_deg`` filters them."""
     if index.states.shape[0] == 0:
         return []
     limit = np.inf if phrase.max_deg is None else float(distance_from_angle(phrase.max_deg))
     clip_of, start_of, end_of = index.row_tables()
     stored_samples = phrase.samples
     phrase = replace(phrase, samples=read_footing(phrase.samples, phrase.footing))
-    # every row is read (an approximate IVF search reads its candidate clips' below)
-    states = index.read_as(phrase.footing) if exact or index.factory == "Flat" else None
-    dense = None
     if exact:
-        rows = None
-        sample_rows = np.arange(phrase.samples.shape[0])
-        if phrase.samples.shape[0] * index.states.shape[0] <= DENSE_LIMIT:
-            # float64: the bounds' matrix is then the exact cross-spectrum, read again to verify
-            sim = dense = similarity(phrase.samples, states)
-        else:
-            sim = paper_rows(phrase.samples, states)
-        region_end = end_of
+        return _exact_search(phrase, index, limit, clip_of, start_of, end_of)
+    # every row is read (an approximate IVF search reads its candidate clips' below)
+    states = index.read_as(phrase.footing) if index.factory == "Flat" else None
+    sample_rows = np.unique(np.linspace(0, phrase.samples.shape[0] - 1, APPROX_ANCHORS)
+                            .round().astype(int))
+    if index.factory == "Flat":
+        # a flat index is one product per joint: anchors against every frame
+        rows, region_end = None, end_of
+        sim = paper_rows(phrase.samples[sample_rows], states)
     else:
-        sample_rows = np.unique(np.linspace(0, phrase.samples.shape[0] - 1, APPROX_ANCHORS)
-                                .round().astype(int))
-        if index.factory == "Flat":
-            # a flat index is one product per joint: anchors against every frame
-            rows, region_end = None, end_of
-            sim = paper_rows(phrase.samples[sample_rows], states)
+        rows = _candidate_rows(stored_samples, index, sample_rows)
+        if rows.size == 0:
+            return []
+        if phrase.footing == "heading" or rows.size > READ_ALL * index.states.shape[0]:
+            states = index.read_as(phrase.footing)   # most rows: read all once, and keep
         else:
-            rows = _candidate_rows(stored_samples, index, sample_rows)
-            if rows.size == 0:
-                return []
-            if phrase.footing == "heading" or rows.size > READ_ALL * index.states.shape[0]:
-                states = index.read_as(phrase.footing)   # most rows: read all once, and keep
-            else:
-                states = _ReadRows(index, phrase.footing, rows)
-            sim = paper_rows(phrase.samples[sample_rows], states[rows])
-            # compressed rows: a path may not run past the end of its clip's range
-            region_end = np.searchsorted(rows, end_of[rows], side="left")
-    cut = limit if exact else limit * APPROX_SLACK
+            states = _ReadRows(index, phrase.footing, rows)
+        sim = paper_rows(phrase.samples[sample_rows], states[rows])
+        # compressed rows: a path may not run past the end of its clip's range
+        region_end = np.searchsorted(rows, end_of[rows], side="left")
+    cut = limit * APPROX_SLACK
     head = max(MIN_HEAD, HEAD_PER_TOP * phrase.top)
     found = _bounded_starts(phrase, sim, sample_rows, region_end, cut, head)
     if rows is not None:
         found.start = rows[found.start]
-    hits = _verify_lazily(phrase, index, states, found, clip_of, start_of, limit, dense)
+    hits = _verify_lazily(phrase, index, states, found, clip_of, start_of, limit)
     settled = len(hits) == phrase.top and hits[-1].distance + 1e-9 < found.floor
     if np.isfinite(found.floor) and not settled:
-        # the head did not settle it: every path under the K-th distance found so far
+        # the head did not settle it: every path under the K-th estimate found so far
         if len(hits) == phrase.top:
-            cut = min(cut, hits[-1].distance * (1.0 if exact else APPROX_SLACK))
+            cut = min(cut, hits[-1].distance * APPROX_SLACK)
         typical = found.typical
         found = _bounded_starts(phrase, sim, sample_rows, region_end, cut, None)
         found.typical = typical
         if rows is not None:
             found.start = rows[found.start]
-        hits = _verify_lazily(phrase, index, states, found, clip_of, start_of, limit, dense)
+        hits = _verify_lazily(phrase, index, states, found, clip_of, start_of, limit)
     return [replace(h, confidence=_confidence(h.distance, found.typical)) for h in hits]
+
+
+# ---- exact mode: a cascade of bounds ------------------------------------------------
+
+#: one sample in this many (and the last) is an anchor of the exact floor
+ANCHOR_STEP = 8
+#: float32 similarities, and quaternions stored in float32 (a few 1e-7 from unit
+#: length), put a computed paper distance at most this far from that of the unit
+#: quaternions (the float32 kernel's error is ~1e-7; DENSE_SLACK is the same margin)
+FLOOR_SLACK = 1e-5
+#: starts of least floor whose paths are bounded and verified first, per hit asked for
+FIRST_STARTS_PER_TOP = 32
+#: path starts sampled evenly for a typical path's distance (the confidence's unit)
+TYPICAL_STARTS = 64
+#: up to this many rows the samples' similarities are computed in one thread
+PARALLEL_COLUMNS = 32768
+
+
+@dataclass
+class _Geometry:
+    """Where each sample may land, from a path's first row: ``pos`` (T, M) per
+    tempo (the band variant: none), ``span`` (T,) rows past the first, and the
+    least and greatest offset of each sample over every tempo or its band, (M,)."""
+
+    pos: np.ndarray | None
+    span: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+def _geometry(phrase: Phrase) -> _Geometry:
+    if phrase.variant == "band":
+        lo, hi = band_windows(phrase)
+        return _Geometry(None, np.array([int(hi.max())]), lo.astype(np.int64), hi.astype(np.int64))
+    pos = path_offsets(phrase).astype(np.int64)
+    return _Geometry(pos, pos.max(axis=1), pos.min(axis=0), pos.max(axis=0))
+
+
+class _Similarities:
+    """Paper similarities of the phrase's samples (M, J, 4) with rows of the index,
+    read with the phrase's footing: float64 from one dense product when the archive
+    is small (then also the exact cross-spectrum verification reads), else float32
+    from the compiled kernel over the index's kept column layout, for the rows asked."""
+
+    def __init__(self, samples: np.ndarray, index: PoseIndex, footing: str):
+        self.samples = samples
+        self.n_rows = index.states.shape[0]
+        self.dense = None
+        if samples.shape[0] * self.n_rows <= DENSE_LIMIT:
+            self.dense = similarity(samples, index.read_as(footing))
+        else:
+            self.columns = index.columns_as(footing)
+            self._a = np.ascontiguousarray(samples, np.float32)
+            self._w = np.full(samples.shape[1], 1.0 / samples.shape[1], np.float32)
+        self._all = None
+
+    def of(self, which: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """Samples ``which`` against ``rows`` (every row if None; rows past the
+        last read as the last). -> (len(which), R)."""
+        if self.dense is not None:
+            return self.dense[which] if rows is None else \
+                self.dense[which][:, np.minimum(rows, self.n_rows - 1)]
+        if self._all is not None:
+            return self._all[which] if rows is None else \
+                self._all[which][:, np.minimum(rows, self.n_rows - 1)]
+        if rows is None:
+            out = self._kernel(which, self.columns)
+            if which.size == self.samples.shape[0]:
+                self._all = out
+            return out
+        if rows.size > self.n_rows // 2 and which.size == self.samples.shape[0]:
+            return self.of(which)[:, np.minimum(rows, self.n_rows - 1)]
+        return self._kernel(which, np.take(self.columns, np.minimum(rows, self.n_rows - 1), axis=2))
+
+    def _kernel(self, which, columns):
+        from .spectra import kernels
+        out = np.empty((which.size, columns.shape[2]), np.float32)
+        kernel = kernels.paper_similarity_by_columns if columns.shape[2] > PARALLEL_COLUMNS \
+            else kernels.paper_similarity_few_columns
+        kernel(self._a[which], columns, self._w, out)
+        return out
+
+
+def _anchor_plan(samples: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Anchors (A,): every ANCHOR_STEP-th sample and the last; each anchor's
+    samples, those nearest it in time, consecutive from first[a] to first[a + 1]
+    (A + 1,); and δ (M,), an upper bound of the metric √D between a sample and its
+    anchor: √(D + FLOOR_SLACK), 0 for the anchor itself."""
+    m = samples.shape[0]
+    anchors = np.unique(np.r_[np.arange(0, m, ANCHOR_STEP), m - 1])
+    nearest = np.abs(np.arange(m)[:, None] - anchors[None, :]).argmin(axis=1)   # non-decreasing
+    first = np.searchsorted(nearest, np.arange(anchors.size + 1)).astype(np.int64)
+    d = 1.0 - np.einsum("mjc,mjc->mj", samples, samples[anchors[nearest]]).__abs__().mean(axis=1)
+    delta = np.sqrt(np.maximum(d, 0.0) + FLOOR_SLACK)
+    delta[anchors] = 0.0
+    return anchors, first, delta
+
+
+def start_floors(phrase: Phrase, sims: _Similarities, geometry: _Geometry) -> np.ndarray:
+    """For every start row g a floor under the mean paper distance of every path
+    from g (every tempo of the grid, or any choice of the band variant):
+    -> (G − least span,) float64. See :func:`_exact_search` for the proof."""
+    from ._phrase_kernel import start_floors as kernel
+    anchors, first, delta = _anchor_plan(phrase.samples)
+    n_starts = max(0, sims.n_rows - int(geometry.span.min()))
+    if n_starts == 0:
+        return np.zeros(0)
+    # each anchor's window holds those of its samples
+    lo = np.minimum.reduceat(geometry.lo, first[:-1]).astype(np.int64)
+    hi = np.maximum.reduceat(geometry.hi, first[:-1]).astype(np.int64)
+    out = np.zeros(n_starts)
+    kernel(np.ascontiguousarray(sims.of(anchors)), first, lo, hi, delta, FLOOR_SLACK, n_starts, out)
+    return out / phrase.samples.shape[0] - FLOOR_SLACK
+
+
+def _start_paths(phrase: Phrase, sims: _Similarities, geometry: _Geometry, starts: np.ndarray,
+                 end_of: np.ndarray, limit: float) -> _Candidates:
+    """Every path from these start rows that lies inside its clip, with its
+    float32 bound (that of :func:`_bounds`) when it is at most ``limit``."""
+    from ._phrase_kernel import band_sums, path_sums
+    starts = np.asarray(starts, np.int64)
+    if starts.size == 0:
+        return _Candidates(np.zeros(0, np.intp), starts, np.zeros(0), np.inf, np.inf)
+    width = int(geometry.span.max()) + 1
+    if starts.size * width < sims.n_rows:
+        rows = np.unique((starts[:, None] + np.arange(width)).ravel())
+    else:
+        cover = np.zeros(sims.n_rows + width + 1, np.int32)
+        np.add.at(cover, starts, 1)
+        np.add.at(cover, starts + width, -1)
+        rows = np.flatnonzero(np.cumsum(cover) > 0)
+    col = np.searchsorted(rows, starts)
+    sim = np.ascontiguousarray(sims.of(np.arange(phrase.samples.shape[0]), rows))
+    m = phrase.samples.shape[0]
+    if geometry.pos is None:
+        sums = np.empty((starts.size, 1))
+        band_sums(sim, col, geometry.lo, geometry.hi, sums[:, 0])
+    else:
+        sums = np.empty((starts.size, geometry.pos.shape[0]))
+        path_sums(sim, col, geometry.pos, sums)
+    bound = 1.0 - sums / m - DENSE_SLACK
+    inside = starts[:, None] + geometry.span[None, :] < end_of[starts][:, None]
+    s, t = np.nonzero(inside & (bound <= limit + 1e-6))
+    return _Candidates(t.astype(np.intp), starts[s], bound[s, t], np.inf, np.inf)
+
+
+def _typical(phrase, sims, geometry, floors, end_of, limit) -> float:
+    """A typical path's distance in the archive: the median over tempos of the
+    median bound of paths from TYPICAL_STARTS evenly spaced starts (those under
+    the limit), as :func:`_bounded_starts` reads it from every 4096th."""
+    valid = np.flatnonzero(np.isfinite(floors))
+    if valid.size == 0:
+        return np.inf
+    starts = valid[np.linspace(0, valid.size - 1, min(valid.size, TYPICAL_STARTS)).astype(np.int64)]
+    found = _start_paths(phrase, sims, geometry, np.unique(starts), end_of, limit)
+    per_tempo = [np.median(found.bound[found.tempo == t]) for t in np.unique(found.tempo)]
+    return float(np.median(per_tempo)) + DENSE_SLACK if per_tempo else np.inf
+
+
+def _exact_search(phrase: Phrase, index: PoseIndex, limit: float, clip_of, start_of,
+                  end_of) -> list[Hit]:
+    """Exact mode: what a scan of every path in every clip returns, through
+    bounds that never exceed a path's mean paper distance D.
+
+    **The floor** (:func:`start_floors`). For unit quaternions the paper joint
+    distance is 1 − |q·p| = 1 − cos(θ/2) = 2 sin²(θ/4), θ ∈ [0, π] the angle of
+    their relative rotation. θ is a metric on rotations (the geodesic distance),
+    and sin(x/4) is increasing and concave on [0, 2π] with sin 0 = 0, so
+    subadditive: √(1 − |q·p|) = √2·sin(θ/4) is a metric as well. The whole-body
+    √D = ‖(√(wⱼDⱼ))ⱼ‖₂ is the Euclidean norm of per-joint metrics, a metric by
+    Minkowski's inequality. So for a sample s, an anchor sample a and a row r,
+    √D(s, r) ≥ √D(a, r) − √D(a, s). Computed values carry error: float32
+    similarities Ŝ, and float32 quaternions a few 1e-7 off unit length, put every
+    computed D within ε = FLOOR_SLACK of the unit quaternions' D. Hence
+    √D(a, r) ≥ ℓ(a, r) = √max(0, 1 − Ŝ(a, r) − ε), √D(a, s) ≤ δₛ = √(D₆₄(a, s) + ε)
+    (0 when s is the anchor), and the D that verification computes is at least
+    max(0, ℓ(a, r) − δₛ)² − ε. A path from start g, at any tempo of the grid or
+    any choice of the band variant, puts sample s on a row of
+    [g + loₛ, g + hiₛ] (the least and greatest offset of s over the tempos, or
+    its band); the floor is non-decreasing in ℓ, so
+    floor(g) = meanₛ max(0, min over that window of ℓ(aₛ, ·) − δₛ)² − ε
+    is at most the distance of every path from g. It costs the anchors' (one in
+    ANCHOR_STEP) similarities with every row and a sliding minimum per sample.
+
+    **The bound** of one path (:func:`_start_paths`): 1 − the mean float32
+    similarity of its samples with its rows − DENSE_SLACK, as :func:`_bounds`.
+
+    **The search.** The FIRST_STARTS_PER_TOP·K starts of least floor: their
+    paths' bounds, verified in float64 in bound order (:func:`_verify_lazily`).
+    If K hits come back and the K-th is nearer than every other start's floor,
+    that is the answer: hits are kept best first, so paths farther than the K-th
+    change nothing. Otherwise, with the cut at the K-th distance (the limit if
+    fewer came), every start whose floor is under the cut and its paths whose
+    bound is: every path nearer than the cut is then verified, so when the K-th
+    hit is within the cut (or the cut is the limit) the answer is the scan's.
+    A kept hit can suppress two that were kept before it (it overlaps both), so
+    the K-th may land past the cut: then the cut widens and the step repeats."""
+    geometry = _geometry(phrase)
+    sims = _Similarities(phrase.samples, index, phrase.footing)
+    floors = start_floors(phrase, sims, geometry)
+    g = np.arange(floors.size)
+    floors[g + int(geometry.span.min()) >= end_of[g]] = np.inf     # no path inside one clip
+    typical = _typical(phrase, sims, geometry, floors, end_of, limit)
+    states = index.read_as(phrase.footing)
+    dense = sims.dense
+
+    def verify(starts, cut):
+        found = _start_paths(phrase, sims, geometry, starts, end_of, cut)
+        return _verify_lazily(phrase, index, states, found, clip_of, start_of, limit, dense)
+
+    first = min(floors.size, FIRST_STARTS_PER_TOP * phrase.top)
+    if first == 0:
+        return []
+    order = np.argpartition(floors, first - 1) if first < floors.size else np.arange(floors.size)
+    head = order[:first]
+    head = head[np.isfinite(floors[head])]
+    rest = floors[order[first:]].min() if first < floors.size else np.inf
+    hits = verify(np.sort(head), limit)
+    if not (len(hits) == phrase.top and hits[-1].distance + 1e-9 < rest) and np.isfinite(rest):
+        cut = min(limit, hits[-1].distance) if len(hits) == phrase.top else limit
+        while True:
+            hits = verify(np.flatnonzero(floors <= cut + 1e-9), cut)
+            if cut >= limit or (len(hits) == phrase.top and hits[-1].distance <= cut):
+                break
+            cut = min(limit, 2.0 * cut + 1e-4)
+    return [replace(h, confidence=_confidence(h.distance, typical)) for h in hits]
 
 
 def _confidence(distance: float, typical: float) -> float:
@@ -477,13 +693,15 @@ def _verify_lazily(phrase, index, states, found: _Candidates, clip_of, start_of,
     verified: list[tuple] = []
     hits: list[Hit] = []
     done, next_check = 0, 1
-    chunk = 8192 if phrase.variant == "paths" else 1024
+    most = 8192 if phrase.variant == "paths" else 1024
+    # small batches first: the K best usually lie among the first few hundred
+    chunk = min(most, 32 * phrase.top)
     bounds = found.bound
     total = bounds.size
     if total == 0:
         return hits
     # the order only decides when to stop, never the result: a partial sort first
-    head = min(total, 8 * chunk)
+    head = min(total, 8 * most)
     order = np.argpartition(bounds, head - 1)[:head] if head < total else np.arange(total)
     order = order[np.argsort(bounds[order])]
     lo = 0
@@ -492,12 +710,14 @@ def _verify_lazily(phrase, index, states, found: _Candidates, clip_of, start_of,
             break
         batch = order[lo:lo + chunk]
         lo += chunk
+        chunk = min(most, 2 * chunk)
         if lo >= order.size and order.size < total:   # the head was not enough
             rest = np.setdiff1d(np.arange(total), order, assume_unique=True)
             order = np.concatenate([order, rest[np.argsort(bounds[rest])]])
         verified.append(_verify(phrase, states, found.tempo[batch], found.start[batch], limit, dense))
         done += 1
-        if done == next_check or lo >= order.size:   # re-rank now and then: O(n log n) in all
+        # re-rank after each small batch, then now and then: O(n log n) in all
+        if batch.size < most or done == next_check or lo >= order.size:
             next_check *= 2
             hits = _ranked(phrase, index, verified, clip_of, start_of)
     return _ranked(phrase, index, verified, clip_of, start_of)
@@ -513,7 +733,13 @@ def _verify(phrase, states, tempo_idx, starts, limit, dense=None):
         first, span = starts + first, last - first
     else:
         pos = path_offsets(phrase)
-        d = path_distances(phrase, states, pos, tempo_idx, starts, dense)
+        if dense is None and isinstance(states, np.ndarray):
+            from ._phrase_kernel import path_distances as kernel
+            d = np.empty(starts.size)
+            kernel(np.ascontiguousarray(phrase.samples, np.float64), states,
+                   np.asarray(starts, np.int64), np.ascontiguousarray(pos[tempo_idx], np.int64), d)
+        else:
+            d = path_distances(phrase, states, pos, tempo_idx, starts, dense)
         tempo = np.asarray(phrase.tempos)[tempo_idx]
         first, span = starts, pos[tempo_idx].max(axis=1)
     good = np.flatnonzero(d <= limit)

@@ -2,6 +2,8 @@
 mirrors (re-timed too) and plain copies are found by the right query."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -279,3 +281,89 @@ def test_the_local_reading_needs_the_footing(tmp_path, planted):
         search_phrase(phrase, index)
     with pytest.raises(ParameterError):
         make_phrase(states, clips[0].fps, 300, 420, twins, footing="sideways")
+
+
+# ---- exact mode's cascade of bounds ---------------------------------------------------------
+CASCADE_CASES = (  # variant, reflected, reversed, tempo range, spacing, footing
+    ("paths", False, False, (1, 1), None, "heading"),
+    ("paths", True, False, (0.75, 1.33), None, "heading"),
+    ("paths", False, True, (0.8, 1.25), 0.25, "heading"),
+    ("band", True, True, (0.9, 1.1), None, "heading"),
+    ("paths", True, True, (0.75, 1.33), 0.25, "local"),
+    ("band", False, False, (0.8, 1.25), None, "local"),
+)
+
+
+def _cascade_phrase(clips, index, states, case, top=12):
+    variant, reflected, reversed_, tempo, spacing, footing = case
+    return make_phrase(states, clips[0].fps, 300, 420, index.twins, reflected=reflected,
+                       reversed=reversed_, tempo=tempo, max_deg=None, top=top, own_clip=1,
+                       variant=variant, spacing=spacing, footing=footing)
+
+
+def test_the_start_floor_never_exceeds_a_path_from_that_start(tmp_path, planted):
+    """The floor of every start (from a few anchors and the triangle inequality of
+    √D) lies under the distance of every path from it at every tempo (or band
+    choice), each written out from the brute-force scan's table; in float32 (the
+    large-archive path) and float64 alike, and not trivially low."""
+    import bmsdb.query as query
+    from naive_query import band_paths, paper_distance, uniform_paths
+    from bmsdb.poses import read_footing
+    clips, _ = planted
+    heading, twins = build_index(tmp_path, clips)
+    local, local_states = footing_index(tmp_path, clips)
+    for case in CASCADE_CASES:
+        index = local if case[-1] == "local" else heading
+        states = local_states if case[-1] == "local" else clips[0].states()[0]
+        phrase = _cascade_phrase(clips, index, states, case)
+        phrase = replace(phrase, samples=read_footing(phrase.samples, phrase.footing))
+        entry = index.entries[3]                       # a clip holding the planted mirror
+        rows = read_footing(index.clip_states(3), phrase.footing).astype(np.float64)
+        table = np.array([[paper_distance(s, f) for f in rows] for s in phrase.samples])
+        best = {}
+        for t0, *_, mean in (band_paths if case[0] == "band" else uniform_paths)(phrase, table):
+            best[t0] = min(best.get(t0, np.inf), mean)
+        for limit in (0, 10 ** 9):                     # float32 kernel, float64 dense product
+            with pytest.MonkeyPatch.context() as mp:
+                mp.setattr(query, "DENSE_LIMIT", limit)
+                sims = query._Similarities(phrase.samples, index, phrase.footing)
+                floors = query.start_floors(phrase, sims, query._geometry(phrase))
+            got = np.array([floors[entry.offset + t0] for t0 in sorted(best)])
+            want = np.array([best[t0] for t0 in sorted(best)])
+            assert np.all(got <= want), case
+            assert np.median(got) > 0.25 * np.median(want), case      # a floor that prunes
+
+
+@pytest.fixture(scope="module")
+def cascade_reference(tmp_path_factory, planted):
+    """Both indexes of the planted clips and the brute-force answer of each case."""
+    clips, _ = planted
+    heading, _ = build_index(tmp_path_factory.mktemp("heading"), clips)
+    local, local_states = footing_index(tmp_path_factory.mktemp("local"), clips)
+    phrases, slow = {}, {}
+    for case in CASCADE_CASES:
+        index = local if case[-1] == "local" else heading
+        states = local_states if case[-1] == "local" else clips[0].states()[0]
+        phrases[case] = (index, _cascade_phrase(clips, index, states, case))
+        slow[case] = [h.to_dict() for h in brute_force_hits(phrases[case][1], index)]
+    limited = replace(phrases[CASCADE_CASES[1]][1], max_deg=8.0)
+    phrases["limited"] = (heading, limited)
+    slow["limited"] = [h.to_dict() for h in brute_force_hits(limited, heading)]
+    return phrases, slow
+
+
+@pytest.mark.parametrize("first, dense", [(32, False), (1, False), (1, True)])
+def test_the_cascade_equals_the_brute_force_scan(cascade_reference, monkeypatch, first, dense):
+    """Exact mode on the float32 path of large archives, and with one start per
+    hit verified first (so the answer comes from the cut's widening steps):
+    what a scan of every path in every clip returns, every variant and footing,
+    and with a distance filter that leaves fewer than K."""
+    import bmsdb.query as query
+    phrases, slow = cascade_reference
+    if not dense:
+        monkeypatch.setattr(query, "DENSE_LIMIT", 0)
+    monkeypatch.setattr(query, "FIRST_STARTS_PER_TOP", first)
+    for case, (index, phrase) in phrases.items():
+        fast = [h.to_dict() for h in search_phrase(phrase, index, exact=True)]
+        assert fast == slow[case], case
+        assert len(fast) == 12 if case != "limited" else 0 < len(fast) < 12

@@ -100,8 +100,7 @@ def _rebuild(folder, catalogue, states_of, progress, factory, known=None) -> Non
         if progress:
             progress(k + 1, len(rows), row.name)
     pose = _new_pose_index(folder, [s for _, s in states.values()], factory)
-    for clip_id, (row, s) in states.items():
-        pose.add_clip(clip_id, row.name, s, row.fps, row.frames)
+    pose.add_clips((clip_id, row.name, s, row.fps, row.frames) for clip_id, (row, s) in states.items())
     descriptors = {kind: DescriptorIndex(folder, kind, DESCRIPTOR_SIZE) for kind in DESCRIPTOR_KINDS}
     with catalogue.session() as session:
         for kind, id_, vector in stored_descriptors(session):
@@ -146,8 +145,8 @@ def update(folder: Path, catalogue, states_of: StatesOf, added: dict[int, tuple]
                 pose.remove_clip(clip_id)
             descriptors["segments"].remove(_segments_of_gone(descriptors["segments"], session, gone))
             descriptors["clips"].remove(gone)
-            for clip_id, (name, fps, frames, states) in added.items():
-                pose.add_clip(clip_id, name, states, fps, frames)
+            pose.add_clips((clip_id, name, states, fps, frames)
+                           for clip_id, (name, fps, frames, states) in added.items())
             for kind, id_, vector in stored_descriptors(session, added):
                 descriptors[kind].add([id_], vector[None])
         pose.checksum = now

@@ -114,22 +114,38 @@ class PoseIndex:
 
     def add_clip(self, clip_id: int, name: str, states: np.ndarray, fps: float, frames: int) -> int:
         """Add a clip's analysis-frame states (M, J, 4). Returns M."""
+        return self.add_clips([(clip_id, name, states, fps, frames)])
+
+    def add_clips(self, clips) -> int:
+        """Add clips, each (clip id, name, analysis-frame states (M, J, 4), fps,
+        frames), the states array grown once for all of them (clip by clip it is
+        copied whole at each: quadratic in an archive). Returns the rows added."""
         from ..spectra.metrics import embed
-        if clip_id in self.entries:
-            self.remove_clip(clip_id)
-        if states.shape[1:] != (len(self.joint_names), 4):
-            raise ParameterError(f"clip {name!r} states have shape {states.shape}; the index "
-                                 f"holds {len(self.joint_names)} joints", clip=name)
         if not self.trained:
-            raise StoreError("the pose index is not trained yet; rebuild it", clip=name)
-        m = states.shape[0]
-        vectors = embed(states, dtype=np.float32)
-        self.index.add_with_ids(vectors, frame_id(clip_id, np.arange(m)))
-        self.entries[clip_id] = ClipEntry(int(clip_id), name, float(fps), int(frames),
-                                          self.states.shape[0], m)
-        self.states = np.concatenate([self.states, states.astype(np.float32)])
-        self._read = None
-        return m
+            raise StoreError("the pose index is not trained yet; rebuild it")
+        clips = list(clips)
+        for _, name, states, _, _ in clips:
+            if states.shape[1:] != (len(self.joint_names), 4):
+                raise ParameterError(f"clip {name!r} states have shape {states.shape}; the index "
+                                     f"holds {len(self.joint_names)} joints", clip=name)
+        if len({c[0] for c in clips}) != len(clips):
+            raise ParameterError("a clip is added twice in one batch")
+        parts, added, offset = [], 0, self.states.shape[0]
+        for clip_id, name, states, fps, frames in clips:
+            if clip_id in self.entries:     # replaced: its rows go, those after it move up
+                self.remove_clip(clip_id)
+                offset = self.states.shape[0] + added
+            m = states.shape[0]
+            self.index.add_with_ids(embed(states, dtype=np.float32), frame_id(clip_id, np.arange(m)))
+            self.entries[clip_id] = ClipEntry(int(clip_id), name, float(fps), int(frames),
+                                              offset, m)
+            parts.append(np.asarray(states, np.float32))
+            offset += m
+            added += m
+        if parts:
+            self.states = np.concatenate([self.states] + parts)
+            self._read = self._columns = None
+        return added
 
     def remove_clip(self, clip_id: int) -> int:
         """Remove a clip's frames; returns how many faiss removed."""
@@ -141,7 +157,7 @@ class PoseIndex:
             keep = np.ones(self.states.shape[0], bool)
             keep[entry.offset:entry.offset + entry.count] = False
             self.states = self.states[keep]
-            self._read = None
+            self._read = self._columns = None
             for e in self.entries.values():
                 if e.offset > entry.offset:
                     e.offset -= entry.count
@@ -184,9 +200,23 @@ class PoseIndex:
             kept = self._read = (footing, read_footing(np.asarray(self.states, np.float32), footing))
         return kept[1]
 
+    def columns_as(self, footing: str) -> np.ndarray:
+        """The states read with a footing (:meth:`read_as`), laid out (J, 4, M)
+        float32 for the paper kernel (each joint component contiguous over rows),
+        computed once and kept beside the reading: an exact phrase search reads
+        them all at every query."""
+        kept = getattr(self, "_columns", None)
+        if kept is None or kept[0] != footing or kept[1].shape[2] != self.states.shape[0]:
+            read = np.asarray(self.read_as(footing), np.float32)
+            kept = self._columns = (footing, np.ascontiguousarray(read.transpose(1, 2, 0)))
+        return kept[1]
+
     def row_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For every row of the states array: its clip id, the row where its clip
         starts and the row where it ends."""
+        kept = getattr(self, "_tables", None)
+        if kept is not None and kept[0] == self._layout():
+            return kept[1]
         clip_of = np.empty(self.states.shape[0], np.int64)
         start_of = np.empty(self.states.shape[0], np.int64)
         end_of = np.empty(self.states.shape[0], np.int64)
@@ -194,7 +224,13 @@ class PoseIndex:
             clip_of[e.offset:e.offset + e.count] = e.clip_id
             start_of[e.offset:e.offset + e.count] = e.offset
             end_of[e.offset:e.offset + e.count] = e.offset + e.count
+        self._tables = (self._layout(), (clip_of, start_of, end_of))
         return clip_of, start_of, end_of
+
+    def _layout(self) -> tuple:
+        """What the row tables depend on: the clip table (ids, offsets, counts)."""
+        return (self.states.shape[0],) + tuple((e.clip_id, e.offset, e.count)
+                                                for e in self.entries.values())
 
     def rows_of(self, ids) -> np.ndarray:
         """Rows in the states array of faiss ids (−1 where a clip is unknown)."""

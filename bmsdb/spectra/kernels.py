@@ -13,6 +13,7 @@ of eight it gives up).
 """
 from __future__ import annotations
 
+import numpy as np
 from numba import njit, prange, uint64
 
 ROW_BLOCK = 64       # rows of A per parallel work item
@@ -91,3 +92,46 @@ def lag_similarity_sums(a, b, w, max_lag, squared, out):  # pragma: no cover - c
                 s += w[j] * (d * d if squared else abs(d))
             total += s
         out[k] = total
+
+
+@njit(fastmath=True, cache=True, nogil=True)
+def _column_block(a, b, w, out, j0, j1):  # pragma: no cover - compiled
+    """out[:, j0:j1] of :func:`paper_similarity_by_columns`, two rows of A per pass."""
+    n, n_joints = a.shape[0], a.shape[1]
+    i = 0
+    while i + 1 < n:
+        row0, row1 = out[i], out[i + 1]
+        row0[j0:j1] = 0.0
+        row1[j0:j1] = 0.0
+        for k in range(n_joints):
+            add_abs_dots_two_rows(row0, row1, b, k, j0, j1,
+                                   a[i, k, 0], a[i, k, 1], a[i, k, 2], a[i, k, 3],
+                                   a[i + 1, k, 0], a[i + 1, k, 1], a[i + 1, k, 2],
+                                   a[i + 1, k, 3], w[k])
+        i += 2
+    if i < n:
+        row = out[i]
+        row[j0:j1] = 0.0
+        for k in range(n_joints):
+            _add_abs_dots(row, b, k, j0, j1, a[i, k, 0], a[i, k, 1], a[i, k, 2], a[i, k, 3], w[k])
+
+
+@njit(parallel=True, fastmath=True, cache=True, nogil=True)
+def paper_similarity_by_columns(a, b, w, out):  # pragma: no cover - compiled
+    """out[i, j] = Σ_k w[k]·|a[i, k]·b[k, :, j]|, as :func:`paper_similarity` with one
+    side, for few rows of A (a phrase's samples) against many columns of B (an
+    archive's rows): columns in parallel blocks, so every core works whatever N.
+    a (N, J, 4), b (J, 4, M), w (J,), out (N, M), one dtype; joints summed in order."""
+    m = b.shape[2]
+    for cb in prange((m + COLUMN_BLOCK - 1) // COLUMN_BLOCK):
+        j0 = np.int64(cb) * COLUMN_BLOCK
+        _column_block(a, b, w, out, j0, min(m, j0 + COLUMN_BLOCK))
+
+
+@njit(fastmath=True, cache=True, nogil=True)
+def paper_similarity_few_columns(a, b, w, out):  # pragma: no cover - compiled
+    """:func:`paper_similarity_by_columns` in one thread, for a few thousand columns
+    (starting threads would cost more than it saves)."""
+    m = b.shape[2]
+    for j0 in range(0, m, COLUMN_BLOCK):
+        _column_block(a, b, w, out, j0, min(m, j0 + COLUMN_BLOCK))
