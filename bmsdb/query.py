@@ -306,8 +306,13 @@ DENSE_LIMIT = 8_000_000
 
 def paper_rows(samples: np.ndarray, states: np.ndarray) -> np.ndarray:
     """Paper similarity Σⱼ|qⱼ·pⱼ|/J of samples (S, J, 4) against rows (G, J, 4),
-    float32 (the spectra's compiled kernel). -> (S, G)."""
-    return similarity(samples, states, dtype=np.float32)
+    float32 (the spectra's compiled kernel, columns in parallel). -> (S, G)."""
+    from .spectra.kernels import paper_similarity_by_columns
+    columns = np.ascontiguousarray(np.asarray(states, np.float32).transpose(1, 2, 0))
+    out = np.empty((samples.shape[0], columns.shape[2]), np.float32)
+    paper_similarity_by_columns(np.ascontiguousarray(samples, np.float32), columns,
+                                np.full(samples.shape[1], 1.0 / samples.shape[1], np.float32), out)
+    return out
 
 
 def _bounds(phrase: Phrase, sim: np.ndarray, sample_rows: np.ndarray):
@@ -390,12 +395,20 @@ class _ReadRows:
     over an IVF index reads (its candidate clips): read once, looked up by row."""
 
     def __init__(self, index: PoseIndex, footing: str, rows: np.ndarray):
-        self.rows = np.unique(rows)
+        rows = np.asarray(rows)
+        self.rows = rows if np.all(rows[1:] > rows[:-1]) else np.unique(rows)
         self.read = index.read_as(footing, self.rows)
         self.shape = index.states.shape
 
     def __getitem__(self, rows):
+        if rows is self.rows:
+            return self.read
         return self.read[np.searchsorted(self.rows, rows)]
+
+    def position(self, rows) -> np.ndarray:
+        """Where rows sit in the reading: a path that starts at a row stays in its
+        clip, whose rows are read whole and in order, so it runs on from there."""
+        return np.searchsorted(self.rows, rows)
 
 
 def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[Hit]:
@@ -431,6 +444,7 @@ def search_phrase(phrase: Phrase, index: PoseIndex, exact: bool = True) -> list[
             states = index.read_as(phrase.footing)   # most rows: read all once, and keep
         else:
             states = _ReadRows(index, phrase.footing, rows)
+            rows = states.rows
         sim = paper_rows(phrase.samples[sample_rows], states[rows])
         # compressed rows: a path may not run past the end of its clip's range
         region_end = np.searchsorted(rows, end_of[rows], side="left")
@@ -733,11 +747,13 @@ def _verify(phrase, states, tempo_idx, starts, limit, dense=None):
         first, span = starts + first, last - first
     else:
         pos = path_offsets(phrase)
-        if dense is None and isinstance(states, np.ndarray):
+        if dense is None and isinstance(states, (np.ndarray, _ReadRows)):
             from ._phrase_kernel import path_distances as kernel
             d = np.empty(starts.size)
-            kernel(np.ascontiguousarray(phrase.samples, np.float64), states,
-                   np.asarray(starts, np.int64), np.ascontiguousarray(pos[tempo_idx], np.int64), d)
+            rows, first = (states, starts) if isinstance(states, np.ndarray) else \
+                (states.read, states.position(starts))
+            kernel(np.ascontiguousarray(phrase.samples, np.float64), rows,
+                   np.asarray(first, np.int64), np.ascontiguousarray(pos[tempo_idx], np.int64), d)
         else:
             d = path_distances(phrase, states, pos, tempo_idx, starts, dense)
         tempo = np.asarray(phrase.tempos)[tempo_idx]
