@@ -367,3 +367,24 @@ def test_the_cascade_equals_the_brute_force_scan(cascade_reference, monkeypatch,
         fast = [h.to_dict() for h in search_phrase(phrase, index, exact=True)]
         assert fast == slow[case], case
         assert len(fast) == 12 if case != "limited" else 0 < len(fast) < 12
+
+
+def test_clips_added_in_one_batch_are_those_added_one_by_one(tmp_path, planted):
+    """add_clips grows the states array once: the same rows, clip table and faiss
+    answers as clip by clip, a clip already held replaced (its rows gone, later
+    clips moved up), and a batch naming a clip twice refused."""
+    clips, _ = planted
+    one, twins = build_index(tmp_path / "one", clips)
+    q, _ = clips[0].states()
+    items = [(k, c.name, c.states()[0][analysis_frames(c.frames, c.fps, 30)].astype(np.float32),
+              c.fps, c.frames) for k, c in enumerate(clips, start=1)]
+    batch = PoseIndex(tmp_path / "batch", "Flat", one.joint_names, twins)
+    assert batch.add_clips(items[:2]) == sum(i[2].shape[0] for i in items[:2])
+    batch.add_clips(items[2:] + [(1,) + items[0][1:]])          # clip 1 again: replaced
+    one.add_clip(*items[0])
+    np.testing.assert_array_equal(batch.states, one.states)
+    assert {k: vars(e) for k, e in batch.entries.items()} == {k: vars(e) for k, e in one.entries.items()}
+    probe = np.ascontiguousarray(one.embeddings()[::97])
+    assert np.array_equal(batch.search(probe, 5)[1], one.search(probe, 5)[1])
+    with pytest.raises(ParameterError):
+        batch.add_clips([items[1], items[1]])
