@@ -612,17 +612,29 @@ def _start_paths(phrase: Phrase, sims: _Similarities, geometry: _Geometry, start
     return _Candidates(t.astype(np.intp), starts[s], bound[s, t], np.inf, np.inf)
 
 
-def _typical(phrase, sims, geometry, floors, end_of, limit) -> float:
+def _typical(phrase, sims, geometry, floors, end_of, limit, states) -> float:
     """A typical path's distance in the archive: the median over tempos of the
-    median bound of paths from TYPICAL_STARTS evenly spaced starts (those under
-    the limit), as :func:`_bounded_starts` reads it from every 4096th."""
+    median distance of paths from TYPICAL_STARTS evenly spaced starts (those under
+    the limit), as :func:`_bounded_starts` reads it from the bounds of every 4096th."""
     valid = np.flatnonzero(np.isfinite(floors))
     if valid.size == 0:
         return np.inf
-    starts = valid[np.linspace(0, valid.size - 1, min(valid.size, TYPICAL_STARTS)).astype(np.int64)]
-    found = _start_paths(phrase, sims, geometry, np.unique(starts), end_of, limit)
-    per_tempo = [np.median(found.bound[found.tempo == t]) for t in np.unique(found.tempo)]
-    return float(np.median(per_tempo)) + DENSE_SLACK if per_tempo else np.inf
+    starts = np.unique(valid[np.linspace(0, valid.size - 1, min(valid.size, TYPICAL_STARTS))
+                             .astype(np.int64)])
+    if geometry.pos is None or sims.dense is not None:
+        found = _start_paths(phrase, sims, geometry, starts, end_of, limit)
+        tempo, distance = found.tempo, found.bound + DENSE_SLACK
+    else:   # the distances themselves, straight from the rows: cheaper than their bounds
+        from ._phrase_kernel import path_distances as kernel
+        inside = starts[:, None] + geometry.span[None, :] < end_of[starts][:, None]
+        s, tempo = np.nonzero(inside)
+        distance = np.empty(s.size)
+        kernel(np.ascontiguousarray(phrase.samples, np.float64), states, starts[s],
+               np.ascontiguousarray(geometry.pos[tempo]), distance)
+        keep = distance <= limit + 1e-6
+        tempo, distance = tempo[keep], distance[keep]
+    per_tempo = [np.median(distance[tempo == t]) for t in np.unique(tempo)]
+    return float(np.median(per_tempo)) if per_tempo else np.inf
 
 
 def _exact_search(phrase: Phrase, index: PoseIndex, limit: float, clip_of, start_of,
@@ -668,8 +680,8 @@ def _exact_search(phrase: Phrase, index: PoseIndex, limit: float, clip_of, start
     floors = start_floors(phrase, sims, geometry)
     g = np.arange(floors.size)
     floors[g + int(geometry.span.min()) >= end_of[g]] = np.inf     # no path inside one clip
-    typical = _typical(phrase, sims, geometry, floors, end_of, limit)
     states = index.read_as(phrase.footing)
+    typical = _typical(phrase, sims, geometry, floors, end_of, limit, states)
     dense = sims.dense
 
     def verify(starts, cut):
