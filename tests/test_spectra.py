@@ -410,3 +410,20 @@ def test_cli_cross_spectrum_and_errors(tmp_path, capsys):
         assert code != 0 and err.count("\n") == 0 and message in err, err
     assert main(["spectrum", str(tmp_path / "missing.amc"), "-o", str(out)]) != 0
     assert "missing.amc" in capsys.readouterr().err
+
+
+def test_the_column_kernels_equal_the_paper_similarity(walk):
+    """The kernels a phrase query uses (columns in parallel blocks, or in one
+    thread) give the float32 paper similarity of the naive reference, odd sizes
+    included (a lone last row, a column block cut short) and sign flips."""
+    from bmsdb.spectra import kernels
+    q, names = walk.states()
+    q = q * np.where(np.random.default_rng(3).random(q.shape[:2]) < 0.3, -1.0, 1.0)[..., None]
+    a, b = q[:7].astype(np.float32), q[: 1024 + 37].astype(np.float32)
+    columns = np.ascontiguousarray(b.transpose(1, 2, 0))
+    w = np.full(q.shape[1], 1.0 / q.shape[1], np.float32)
+    want = naive_spectra(a, b, names, metric="paper")[0]
+    for kernel in (kernels.paper_similarity_by_columns, kernels.paper_similarity_few_columns):
+        out = np.empty((a.shape[0], b.shape[0]), np.float32)
+        kernel(a, columns, w, out)
+        np.testing.assert_allclose(out, want, rtol=0, atol=2e-6)
