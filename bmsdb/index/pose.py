@@ -147,8 +147,9 @@ class PoseIndex:
         added = np.concatenate([np.asarray(c[2], np.float32) for c in clips])
         self.index.add_with_ids(embed(added, dtype=np.float32), np.concatenate(ids))
         self.states = np.concatenate([self.states, added])
-        self._read = None
+        self._read = self._columns = None
         return int(added.shape[0])
+
 
     def remove_clip(self, clip_id: int) -> int:
         """Remove a clip's frames; returns how many faiss removed."""
@@ -160,7 +161,7 @@ class PoseIndex:
             keep = np.ones(self.states.shape[0], bool)
             keep[entry.offset:entry.offset + entry.count] = False
             self.states = self.states[keep]
-            self._read = None
+            self._read = self._columns = None
             for e in self.entries.values():
                 if e.offset > entry.offset:
                     e.offset -= entry.count
@@ -203,9 +204,23 @@ class PoseIndex:
             kept = self._read = (footing, read_footing(np.asarray(self.states, np.float32), footing))
         return kept[1]
 
+    def columns_as(self, footing: str) -> np.ndarray:
+        """The states read with a footing (:meth:`read_as`), laid out (J, 4, M)
+        float32 for the paper kernel (each joint component contiguous over rows),
+        computed once and kept beside the reading: an exact phrase search reads
+        them all at every query."""
+        kept = getattr(self, "_columns", None)
+        if kept is None or kept[0] != footing or kept[1].shape[2] != self.states.shape[0]:
+            read = np.asarray(self.read_as(footing), np.float32)
+            kept = self._columns = (footing, np.ascontiguousarray(read.transpose(1, 2, 0)))
+        return kept[1]
+
     def row_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For every row of the states array: its clip id, the row where its clip
         starts and the row where it ends."""
+        kept = getattr(self, "_tables", None)
+        if kept is not None and kept[0] == self._layout():
+            return kept[1]
         clip_of = np.empty(self.states.shape[0], np.int64)
         start_of = np.empty(self.states.shape[0], np.int64)
         end_of = np.empty(self.states.shape[0], np.int64)
@@ -213,7 +228,13 @@ class PoseIndex:
             clip_of[e.offset:e.offset + e.count] = e.clip_id
             start_of[e.offset:e.offset + e.count] = e.offset
             end_of[e.offset:e.offset + e.count] = e.offset + e.count
+        self._tables = (self._layout(), (clip_of, start_of, end_of))
         return clip_of, start_of, end_of
+
+    def _layout(self) -> tuple:
+        """What the row tables depend on: the clip table (ids, offsets, counts)."""
+        return (self.states.shape[0],) + tuple((e.clip_id, e.offset, e.count)
+                                                for e in self.entries.values())
 
     def rows_of(self, ids) -> np.ndarray:
         """Rows in the states array of faiss ids (−1 where a clip is unknown)."""
