@@ -46,7 +46,7 @@ def paper_similarity(a, sides, w, out):  # pragma: no cover - compiled
     (float32 accumulates in float32: error ~1e-7). Each value sums its joints in
     order k = 0..J−1 whatever the blocking, so tiles reproduce the direct result.
     """
-    n, n_joints = a.shape[0], a.shape[1]
+    n = a.shape[0]
     n_sides, m = sides.shape[0], sides.shape[3]
     n_row_blocks = (n + ROW_BLOCK - 1) // ROW_BLOCK
     for rb in prange(n_row_blocks):
@@ -55,24 +55,7 @@ def paper_similarity(a, sides, w, out):  # pragma: no cover - compiled
         for j0 in range(0, m, COLUMN_BLOCK):
             j1 = min(m, j0 + COLUMN_BLOCK)
             for s in range(n_sides):
-                b = sides[s]
-                i = i0
-                while i + 1 < i1:
-                    row0, row1 = out[s, i], out[s, i + 1]
-                    row0[j0:j1] = 0.0
-                    row1[j0:j1] = 0.0
-                    for k in range(n_joints):
-                        add_abs_dots_two_rows(row0, row1, b, k, j0, j1,
-                                               a[i, k, 0], a[i, k, 1], a[i, k, 2], a[i, k, 3],
-                                               a[i + 1, k, 0], a[i + 1, k, 1], a[i + 1, k, 2],
-                                               a[i + 1, k, 3], w[k])
-                    i += 2
-                if i < i1:
-                    row = out[s, i]
-                    row[j0:j1] = 0.0
-                    for k in range(n_joints):
-                        _add_abs_dots(row, b, k, j0, j1, a[i, k, 0], a[i, k, 1],
-                                      a[i, k, 2], a[i, k, 3], w[k])
+                _column_block(a[i0:i1], sides[s], w, out[s, i0:i1], j0, j1)
 
 
 @njit(parallel=True, fastmath=True, cache=True, nogil=True)
@@ -102,7 +85,8 @@ def lag_similarity_sums(a, b, w, max_lag, squared, out):  # pragma: no cover - c
 
 @njit(fastmath=True, cache=True, nogil=True)
 def _column_block(a, b, w, out, j0, j1):  # pragma: no cover - compiled
-    """out[:, j0:j1] of :func:`paper_similarity_by_columns`, two rows of A per pass."""
+    """out[:, j0:j1] of :func:`paper_similarity` (one row block and side) and of
+    :func:`paper_similarity_by_columns`, two rows of A per pass."""
     n, n_joints = a.shape[0], a.shape[1]
     i = 0
     while i + 1 < n:
