@@ -3,7 +3,7 @@ Bandai-Namco BVH files and the shared CMU clips) ingested once, with the
 driver's phases timed by wrapping the archive's own steps.
 
     nice .venv/bin/python bench/bench_ingest_phases.py --data /work/data/bandai
-        [--cmu ../shared/mocap/cmu] [--workers 2] [--limit N] [--worker-cpu]
+        [--cmu ../shared/mocap/cmu] [--workers 2] [--limit N] [--worker-cpu] [--keep DIR]
 
 Reports the total (``Archive.init`` + ``ingest``, what ``bench_archive.py``
 calls ingest) and, inside it: the plan (hashing every file), the time to the
@@ -66,6 +66,7 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--limit", type=int)
     parser.add_argument("--worker-cpu", action="store_true")
+    parser.add_argument("--keep", help="ingest into this new folder and keep it (for serve figures)")
     args = parser.parse_args()
     cmu = Path(args.cmu)
     bvh = sorted(p for p in archive_module.find_motion_files([Path(args.data)])
@@ -100,8 +101,9 @@ def main() -> int:
         executor = ProcessPoolExecutor(args.workers, mp_context=context,
                                        initializer=time_in_worker)
     with tempfile.TemporaryDirectory(prefix="bmsdb-phases-", dir=os.environ.get("TMPDIR")) as tmp:
+        store = Path(args.keep) if args.keep else Path(tmp) / "archive"
         started = time.perf_counter()
-        with archive_module.Archive.init(Path(tmp) / "archive") as archive:
+        with archive_module.Archive.init(store) as archive:
             report = archive.ingest(files, meta=cmu / "cmu-mocap-index.tsv",
                                     workers=args.workers, executor=executor)
         total = time.perf_counter() - started

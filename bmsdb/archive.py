@@ -272,6 +272,9 @@ class Archive:
         self.folder = folder
         self.catalogue = catalogue
         self._skeletons: dict = {}
+        #: what describe reads of a clip file, by (file, mtime, size): a server asks
+        #: for the same records over and over, and every file read waits on h5py's lock
+        self._file_facts: dict = {}
         self._to_index: dict = {}   # clips committed by this ingest, for the pose index
 
     # ---- opening ---------------------------------------------------------------
@@ -600,13 +603,23 @@ class Archive:
                     "h5_path": row.h5_path, "ingested_at": _utc(row.ingested_at).isoformat(),
                     "h5_bytes": path.stat().st_size if path.is_file() else None})
         if path.is_file():
+            out.update(self._facts_of_file(path))
+        return out
+
+    def _facts_of_file(self, path: Path) -> dict:
+        stat = path.stat()
+        key = (os.fspath(path), stat.st_mtime_ns, stat.st_size)
+        facts = self._file_facts.get(key)
+        if facts is None:
             from .store.hdf5 import ClipFile
             with ClipFile(path) as f:
-                out.update({"bones": list(f.joint_names), "angle_unit": f.read_motion().angle_unit,
-                            "skeleton_format": f.skeleton_format,
-                            "quaternions": f.quaternion_storage,
-                            "derived": f.derived_entries()})
-        return out
+                facts = {"bones": list(f.joint_names), "angle_unit": f.angle_unit,
+                         "skeleton_format": f.skeleton_format,
+                         "quaternions": f.quaternion_storage, "derived": f.derived_entries()}
+            if len(self._file_facts) >= 512:
+                self._file_facts.clear()
+            self._file_facts[key] = facts
+        return {k: (list(v) if isinstance(v, list) else v) for k, v in facts.items()}
 
     def export(self, name: str, out, mirrored: bool = False, format: str | None = None) -> Clip:
         """Write a clip (or its mirror image) as a motion file: in ``format`` (by

@@ -170,15 +170,23 @@ def status(folder: Path, catalogue) -> dict:
     if not PoseIndex.exists(folder):
         return {"exists": False, "stale": True, "factory": None, "ntotal": 0, "clips": 0,
                 "reason": "no index; run 'bmsdb index rebuild'"}
-    pose = PoseIndex.open(folder)
+    # the metadata only: opening the index read its whole faiss file and states,
+    # which a server's heap then kept (250 MB at 431,000 poses)
+    meta = PoseIndex.read_metadata(folder)
+    try:
+        entries = {int(c["clip_id"]): int(c["count"]) for c in meta["clips"]}
+        factory, checksum = str(meta["factory"]), str(meta.get("checksum", ""))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise StoreError(f"unreadable pose index metadata: {exc!r}",
+                         file=os.fspath(folder / "pose.json")) from None
     ids = {r.id for r in catalogue.list_clips()}
     stale_reason = None
-    if set(pose.entries) != ids:
-        stale_reason = f"the index holds {len(pose.entries)} clips, the catalogue {len(ids)}"
-    elif pose.checksum != now:
+    if set(entries) != ids:
+        stale_reason = f"the index holds {len(entries)} clips, the catalogue {len(ids)}"
+    elif checksum != now:
         stale_reason = "clips changed since the index was built"
     return {"exists": True, "stale": stale_reason is not None, "reason": stale_reason,
-            "factory": pose.factory, "ntotal": pose.ntotal, "clips": len(pose.entries),
+            "factory": factory, "ntotal": sum(entries.values()), "clips": len(entries),
             "folder": os.fspath(folder)}
 
 
@@ -217,6 +225,7 @@ def health(folder: Path, catalogue) -> dict:
         state = status(folder, catalogue)
         if state["stale"]:
             return state
+        PoseIndex.open(folder, mapped=True)   # the files whole and agreeing (mapped: cheap)
         with catalogue.session() as session:
             stored = {kind: set() for kind in DESCRIPTOR_KINDS}
             for kind, id_, _ in stored_descriptors(session):

@@ -286,6 +286,22 @@ class PoseIndex:
     def exists(cls, folder) -> bool:
         return (Path(folder) / "pose.json").exists()
 
+    @staticmethod
+    def read_metadata(folder) -> dict:
+        """``pose.json`` checked for format and version: the factory, joints and clip
+        table, without the faiss file or the states (what a status needs)."""
+        meta_path = Path(folder) / "pose.json"
+        try:
+            meta = json.loads(meta_path.read_text())
+        except FileNotFoundError:
+            raise StoreError("no pose index; run 'bmsdb index rebuild'", file=str(folder)) from None
+        except (OSError, ValueError) as exc:
+            raise StoreError(f"unreadable pose index metadata: {exc}", file=str(meta_path)) from None
+        if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+            raise StoreError("not a bmsdb pose index", file=str(meta_path))
+        check_version(FORMAT, meta.get("format_version"), str(meta_path))
+        return meta
+
     @classmethod
     def open(cls, folder, mapped: bool = False) -> "PoseIndex":
         """``mapped``: for a reader that never writes it (the server): the states and
@@ -295,15 +311,7 @@ class PoseIndex:
         import faiss
         folder = Path(folder)
         meta_path = folder / "pose.json"
-        try:
-            meta = json.loads(meta_path.read_text())
-        except FileNotFoundError:
-            raise StoreError("no pose index; run 'bmsdb index rebuild'", file=str(folder)) from None
-        except (OSError, ValueError) as exc:
-            raise StoreError(f"unreadable pose index metadata: {exc}", file=str(meta_path)) from None
-        if meta.get("format") != FORMAT:
-            raise StoreError("not a bmsdb pose index", file=str(meta_path))
-        check_version(FORMAT, meta.get("format_version"), str(meta_path))
+        meta = cls.read_metadata(folder)
         try:
             ivf = mapped and meta.get("factory", "Flat") != "Flat"
             index = faiss.read_index(str(folder / "pose.faiss"), faiss.IO_FLAG_MMAP if ivf else 0)

@@ -393,6 +393,11 @@ class ClipFile:
         q = self._h5.get("quaternions")
         return "none" if q is None else str(q.dtype)
 
+    @property
+    def angle_unit(self) -> str:
+        """The motion's angle unit, from its header (no array is read)."""
+        return str(group_attrs(self._group("motion"))["angle_unit"])
+
     # ---- arrays ------------------------------------------------------------
     def read_motion(self) -> Motion:
         g = self._group("motion")

@@ -19,7 +19,7 @@ from starlette.exceptions import HTTPException
 from starlette.middleware import Middleware
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 from starlette.requests import Request
-from starlette.responses import FileResponse, JSONResponse, Response
+from starlette.responses import JSONResponse, Response
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
@@ -146,8 +146,14 @@ def create_app(service: BrowserService, *, warm: bool = False,
     :class:`~bmsdb.web.live.LiveHub` whose page is then served at /live."""
 
     def page(file: str):
-        def endpoint(request: Request) -> Response:
-            return FileResponse(STATIC / file, headers={"Cache-Control": "no-cache"})
+        # Read once and answered on the event loop: a page is a few kB, and a
+        # FileResponse costs trips to the thread pool, which under load made pages
+        # the slowest answers.
+        body = (STATIC / file).read_bytes()
+
+        async def endpoint(request: Request) -> Response:
+            return Response(body, media_type="text/html; charset=utf-8",
+                            headers={"Cache-Control": "no-cache"})
         return endpoint
 
     def clips(request: Request):
