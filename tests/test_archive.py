@@ -332,3 +332,28 @@ def test_a_torn_index_of_an_archive_without_clips_is_repaired(tmp_path):
         repaired = archive.check(repair=True)
         assert repaired.problems[0].action and archive.check().ok
         assert archive.index_status()["exists"] is False
+
+
+def test_index_status_reads_the_metadata_not_the_index(tmp_path, monkeypatch):
+    """A status (what a server asks before every query) must not read the faiss
+    file or the states: opening them whole left the server hundreds of MB of heap."""
+    import faiss
+    with Archive.init(tmp_path / "a") as archive:
+        assert archive.ingest([FIXTURES / "09_06.amc", FIXTURES / "07_01.amc"]).ok
+        reads = []
+        real_read, real_load = faiss.read_index, np.load
+        monkeypatch.setattr(faiss, "read_index", lambda *a, **k: reads.append(a[0]) or real_read(*a, **k))
+        monkeypatch.setattr(np, "load", lambda *a, **k: reads.append(a[0]) or real_load(*a, **k))
+        status = archive.index_status()
+        assert status["exists"] and not status["stale"] and status["clips"] == 2
+        assert status["ntotal"] > 0 and reads == []
+        # the health check behind `check` still opens the files (mapped) to see them whole
+        assert archive.check().ok and reads
+
+
+def test_describe_reads_no_motion(filled, monkeypatch):
+    from bmsdb.store import hdf5
+    name = filled.list_clips()[0]["name"]
+    monkeypatch.setattr(hdf5.ClipFile, "read_motion", lambda self: pytest.fail("motion read"))
+    record = filled.describe(name)
+    assert record["angle_unit"] in ("deg", "rad") and record["bones"]
