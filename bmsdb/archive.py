@@ -22,6 +22,7 @@ import hashlib
 import math
 import multiprocessing
 import os
+import time
 from collections import deque
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from contextlib import contextmanager
@@ -44,8 +45,8 @@ from .store import migrate
 from .store.catalogue import Catalogue, database_error, describe_url, enable_wal
 from .store.folder import ArchiveFolder
 from .store.models import Clip as ClipRow
-from .store.motif_rows import analysed_clip_ids, store_motifs
-from .store.symmetry_rows import store_symmetry
+from .store.motif_rows import analysed_clip_ids, store_motifs, store_new_motifs
+from .store.symmetry_rows import store_new_symmetry
 
 if TYPE_CHECKING:  # annotations only: the check is imported where it runs
     from .store.check import CheckReport
@@ -59,6 +60,10 @@ _NOT_METADATA = {"framerate"}
 #: Finished clips committed in one transaction (one directory fsync, one commit):
 #: a commit each cost about as much as a clip's whole HDF5 write.
 MAX_COMMIT_BATCH = 32
+#: With workers, results are gathered for up to this long before a commit: they
+#: come back one by one, and a commit of one clip cost a directory fsync and a
+#: transaction of its own (most batches held one clip).
+COMMIT_EVERY_S = 0.5
 
 
 # ---- ingest: what one file needs, what it gave -----------------------------
@@ -192,11 +197,14 @@ def _window(workers: int, executor: Executor | None) -> int:
 def _in_order(executor: Executor, jobs: list[IngestJob], window: int):
     """Lists of (job, result) in job order, keeping at most ``window`` jobs in
     flight: the next result (waited for) and those after it already finished,
-    so the caller commits them together. The window is topped up before waiting,
+    gathered for up to ``COMMIT_EVERY_S``, so the caller commits them together
+    (at most ``MAX_COMMIT_BATCH``). The window is topped up before waiting,
     so workers run while the caller commits, and an inline executor runs each
     job only after the last commit (its lists hold one job)."""
     pending: deque = deque()
     queue = iter(jobs)
+    batch: list = []
+    since = time.monotonic()
     try:
         while True:
             while len(pending) < max(1, window):
@@ -205,11 +213,17 @@ def _in_order(executor: Executor, jobs: list[IngestJob], window: int):
                     break
                 pending.append((job, _submit(executor, job)))
             if not pending:
+                if batch:
+                    yield batch
                 return
-            batch = [_result_of(*pending.popleft())]
+            batch.append(_result_of(*pending.popleft()))
             while pending and pending[0][1].done() and len(batch) < MAX_COMMIT_BATCH:
                 batch.append(_result_of(*pending.popleft()))
-            yield batch
+            # inline (window 1) each job is committed before the next runs
+            if window <= 1 or len(batch) >= MAX_COMMIT_BATCH or not pending or \
+                    time.monotonic() - since >= COMMIT_EVERY_S:
+                yield batch
+                batch, since = [], time.monotonic()
     finally:
         for job, future in pending:  # interrupted: what is not yet done, is debris
             future.cancel()
@@ -513,17 +527,22 @@ class Archive:
         from .store.folder import fsync_dir
         published: list[tuple[Path, str]] = []
         added: list[dict] = []
+        analysed: list[tuple[int, dict]] = []
         try:
             with self.catalogue.session() as s:
-                for job, result in batch:
-                    relpath = self.folder.clip_relpath(job.name)
-                    if s.scalar(select(ClipRow.id).where(ClipRow.h5_path == relpath)):
+                relpaths = [self.folder.clip_relpath(job.name) for job, _ in batch]
+                taken = set(s.scalars(select(ClipRow.h5_path).where(ClipRow.h5_path.in_(relpaths))))
+                skeletons: dict = {}   # a batch's clips mostly share one rig: one lookup
+                for (job, result), relpath in zip(batch, relpaths):
+                    if relpath in taken:
                         raise StoreError(f"the file name {relpath} is taken by another clip",
                                          file=job.path, clip=job.name)
-                    skeleton = self.catalogue.skeleton_for(
-                        s, result["skeleton_name"], result["skeleton_text"],
-                        result["skeleton_sha256"], result["bone_names"],
-                        result["skeleton_format"], result["rig"])
+                    skeleton = skeletons.get(result["skeleton_sha256"])
+                    if skeleton is None:
+                        skeleton = skeletons[result["skeleton_sha256"]] = self.catalogue.skeleton_for(
+                            s, result["skeleton_name"], result["skeleton_text"],
+                            result["skeleton_sha256"], result["bone_names"],
+                            result["skeleton_format"], result["rig"])
                     target = self.folder.path_of(relpath)
                     os.replace(job.temp_path, target)
                     published.append((target, job.temp_path))
@@ -532,13 +551,15 @@ class Archive:
                         payload_sha256=result["payload_sha256"], fps=result["fps"],
                         frames=result["frames"], source=job.source, h5_path=relpath,
                         metadata=job.metadata, skeleton=skeleton, format=result["format"])
-                    store_motifs(s, row.id, result["motifs"], new=True)  # the same transaction
-                    store_symmetry(s, row.id, result.get("symmetry"), new=True)
+                    analysed.append((row.id, result))
                     added.append({"clip": job.name, "id": row.id, "file": job.path,
                                   "frames": row.frames, "fps": row.fps,
                                   "motifs": len(result["motifs"].findings)})
                     self._to_index[row.id] = (job.name, row.fps, row.frames,
                                               result["index_states"])
+                # the motif and symmetry rows in the same transaction, a statement each
+                store_new_motifs(s, [(i, r["motifs"]) for i, r in analysed])
+                store_new_symmetry(s, [(i, r.get("symmetry")) for i, r in analysed])
                 for folder in {target.parent for target, _ in published}:
                     fsync_dir(folder)   # the renames are durable before the rows
                 s.commit()

@@ -18,30 +18,42 @@ def store_motifs(session: Session, clip_id: int, result, new: bool = False) -> N
     """Replace a clip's segments, motif labels and descriptors (the caller commits).
     ``result`` is a :class:`bmsdb.motifs.MotifResult`; ``new``: the clip's row was
     just added, so there is nothing to replace. Each label is attached to the
-    segment holding its start. Rows go in as bulk inserts (an ORM object each cost
-    more than the clip's HDF5 write), in the order that gives the ids as before."""
+    segment holding its start."""
     if not new:
         for table in (MotifLabel, Descriptor, Segment):
             session.execute(delete(table).where(table.clip_id == clip_id))
-    spans = [(int(a), int(b)) for a, b in result.segments]
+    store_new_motifs(session, [(clip_id, result)])
+
+
+def store_new_motifs(session: Session, clips) -> None:
+    """The motif rows of clips just added, ``[(clip id, MotifResult)]``, in one
+    bulk insert per table (an ORM object each cost more than the clip's HDF5
+    write, and a statement per clip most of an ingest's commits), in the order
+    that gives the ids as clip by clip."""
+    clips = list(clips)
+    spans = [(clip_id, int(a), int(b)) for clip_id, result in clips for a, b in result.segments]
     ids = []
     if spans:
         ids = list(session.scalars(
             insert(Segment).returning(Segment.id, sort_by_parameter_order=True),
-            [{"clip_id": clip_id, "start_frame": a, "end_frame": b} for a, b in spans]))
-    vectors = [{"clip_id": clip_id, "segment_id": id_, "kind": DESCRIPTOR_KIND,
-                "vector": np.asarray(vector, np.float32).tobytes()}
-               for id_, vector in zip(ids, result.segment_descriptors)]
-    vectors.append({"clip_id": clip_id, "segment_id": None, "kind": DESCRIPTOR_KIND,
-                    "vector": np.asarray(result.clip_descriptor, np.float32).tobytes()})
-    session.execute(insert(Descriptor), vectors)
-    labels = []
-    for f in result.findings:
-        seg = next((id_ for id_, (a, b) in zip(ids, spans) if a <= f.start < b), None)
-        labels.append({"clip_id": clip_id, "segment_id": seg, "motif": f.motif,
-                       "start_frame": int(f.start), "end_frame": int(f.end),
-                       "score": float(f.score), "partner_start": f.partner_start,
-                       "partner_end": f.partner_end, "period": f.period})
+            [{"clip_id": c, "start_frame": a, "end_frame": b} for c, a, b in spans]))
+    vectors, labels, k = [], [], 0
+    for clip_id, result in clips:
+        mine = list(zip(ids[k:k + len(result.segments)], spans[k:k + len(result.segments)]))
+        k += len(result.segments)
+        vectors.extend({"clip_id": clip_id, "segment_id": id_, "kind": DESCRIPTOR_KIND,
+                        "vector": np.asarray(vector, np.float32).tobytes()}
+                       for (id_, _), vector in zip(mine, result.segment_descriptors))
+        vectors.append({"clip_id": clip_id, "segment_id": None, "kind": DESCRIPTOR_KIND,
+                        "vector": np.asarray(result.clip_descriptor, np.float32).tobytes()})
+        for f in result.findings:
+            seg = next((id_ for id_, (_, a, b) in mine if a <= f.start < b), None)
+            labels.append({"clip_id": clip_id, "segment_id": seg, "motif": f.motif,
+                           "start_frame": int(f.start), "end_frame": int(f.end),
+                           "score": float(f.score), "partner_start": f.partner_start,
+                           "partner_end": f.partner_end, "period": f.period})
+    if vectors:
+        session.execute(insert(Descriptor), vectors)
     if labels:
         session.execute(insert(MotifLabel), labels)
 

@@ -18,9 +18,16 @@ def store_symmetry(session: Session, clip_id: int, document: dict | None,
     ``new``: the clip's row was just added, so there is nothing to replace."""
     if not new:
         session.execute(delete(SymmetryFigures).where(SymmetryFigures.clip_id == clip_id))
-    if document is not None:
-        session.execute(insert(SymmetryFigures), [{"clip_id": clip_id, "symmetry": _legs(document),
-                                                   "document": document}])
+    store_new_symmetry(session, [(clip_id, document)])
+
+
+def store_new_symmetry(session: Session, clips) -> None:
+    """The symmetry rows of clips just added, ``[(clip id, document or None)]``, in
+    one insert."""
+    rows = [{"clip_id": clip_id, "symmetry": _legs(doc), "document": doc}
+            for clip_id, doc in clips if doc is not None]
+    if rows:
+        session.execute(insert(SymmetryFigures), rows)
 
 
 def stored_symmetry(session: Session, names=None) -> dict[str, dict]:
