@@ -11,8 +11,9 @@ __version__ = "0.1.0"
 #: version back to 1 is still read.
 FORMAT_VERSIONS: dict[str, int] = {
     "bmsdb-archive": 1,        # archive.json
-    "bmsdb-clip": 4,           # one HDF5 file per clip (2: any source format; 3: /spectra;
-                               # 4: each group's attributes in one JSON header)
+    "bmsdb-clip": 5,           # one HDF5 file per clip (2: any source format; 3: /spectra;
+                               # 4: each group's attributes in one JSON header; 5: the
+                               # spectrum's arrays coded before gzip, its far lags in 0.1°)
     "bmsdb-pose-index": 1,     # index/pose.json + pose.faiss + pose-states.npy
     "bmsdb-descriptors": 1,    # index/descriptors-*.json + .faiss
     "bmsdb-motion-graph": 2,   # bmsdb graph build's JSON (2: clips retargeted across rigs)

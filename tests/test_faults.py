@@ -397,14 +397,14 @@ def test_newer_format_versions_are_refused_saying_so(base, tmp_path):
     # one group of one clip file: that clip is refused, the archive still works
     store = fresh("newer-clip")
     with h5py.File(store / "clips" / "09_06.h5", "r+") as f:
-        f["motion"].attrs["format_version"] = 5
+        f["motion"].attrs["format_version"] = 6
     for args in (["show", "09_06"], ["export", "09_06", "-o", tmp_path / "x.amc"],
                  ["info", "09_06"], ["query", "phrase", "09_06", "--start", "0", "--end", "30"]):
         assert_clear_error(*cli("--store", store, *args)[::2],
-                           "09_06.h5", "/motion has format_version 5", "upgrade bmsdb")
+                           "09_06.h5", "/motion has format_version 6", "upgrade bmsdb")
     code, out, _ = cli("--store", store, "check", "--repair", "--json")
     [problem] = json.loads(out)["problems"]
-    assert code == 4 and problem["clip"] == "09_06" and "format_version 5" in problem["detail"]
+    assert code == 4 and problem["clip"] == "09_06" and "format_version 6" in problem["detail"]
     assert problem["action"] is None and (store / "clips" / "09_06.h5").exists()
     assert cli("--store", store, "show", "07_01")[0] == 0
 

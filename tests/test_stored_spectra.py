@@ -20,8 +20,12 @@ from bmsdb.retrieval import clip_motifs, motif_query, phrase_query
 from bmsdb.spectra import bilateral_spectra, block_mean_spectra, clip_states, equivalent_angle
 from bmsdb.spectra.stored import (NO_PAIR, clip_stored_spectra, decode_angles, encode_angles,
                                   spectra_params)
+from bmsdb.spectra.stored import spectra_difference_deg
 from bmsdb.store.hdf5 import ClipFile, put_spectra, read_stored_spectra, write_clip_file
+from bmsdb.store.planar import decode_band
 from bmsdb.store.spectra_check import sample_rows
+
+import naive_planar
 
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = ROOT / "fixtures"
@@ -31,6 +35,7 @@ SHARED = ROOT.parent / "shared" / "mocap"
 BANDAI = SHARED / "bvh" / "bandai"
 PARAMS = spectra_params()
 TOLERANCE = PARAMS.max_error_deg + 1e-9
+FAR_TOLERANCE = PARAMS.far_max_error_deg + 1e-9      # lags from exact_lags on (as the exact ones)
 COARSE_TOLERANCE = PARAMS.coarse_step_deg / 2 + 1e-9
 
 
@@ -119,7 +124,7 @@ def test_coarse_level_of_a_30_fps_take_is_block_mean_spectra(clips):
     dots = np.abs(np.einsum("njc,njc->nj", qa, qb)).mean(axis=1)
     theta = np.minimum(equivalent_angle(1.0 - dots), PARAMS.far_ceiling_deg)
     band = stored.band_angles()[0]
-    assert np.max(np.abs(band[:-lag, lag] - theta)) <= TOLERANCE
+    assert np.max(np.abs(band[:-lag, lag] - theta)) <= FAR_TOLERANCE
     assert np.all(np.isnan(band[-lag:, lag]))
 
 
@@ -233,9 +238,17 @@ def test_ingest_stores_the_spectrum_and_files_stay_within_their_text(archive_roo
             path = archive.clip_path(name)
             assert path.stat().st_size <= source.stat().st_size
             with ClipFile(path) as f:
-                assert f.version == 4 and f.quaternion_storage == "none"
+                assert f.version == 5 and f.quaternion_storage == "none"
                 stored = f.read_spectra()
                 attrs = json.loads(f._h5["spectra"].attrs["header"])
+                # format 5: the bands and coarse matrices are stored coded (planar
+                # residuals, bmsdb/store/planar.py), and decode to the codes
+                assert set(attrs["coding"]) == {"band/z", "band/zs", "coarse/z_mean",
+                                                "coarse/zs_mean", "coarse/z_min", "coarse/zs_min"}
+                raw = f._h5["spectra/band/z"][()]
+                assert not np.array_equal(raw, stored.band_z)
+                assert np.array_equal(decode_band(raw), stored.band_z)
+                assert np.array_equal(naive_planar.decode_band(raw.tolist()), stored.band_z.tolist())
             assert attrs["metric"] == "paper" and attrs["joints"] == "paper"
             assert attrs["root"] == "heading-free" and attrs["step_deg"] == PARAMS.step_deg
             fresh = clip_stored_spectra(archive.load_clip(name))
@@ -320,13 +333,49 @@ def test_the_format_3_archive_opens_reads_and_queries(tmp_path):
             assert np.array_equal(clip.quaternions, original.quaternions)
             assert clip.motion.layout == original.motion.layout
             assert clip.motion.extras == original.motion.extras
-            fresh = clip_stored_spectra(clip)
-            for got, want in zip(stored.arrays().values(), fresh.arrays().values()):
-                assert np.array_equal(got, want)
+            fresh = clip_stored_spectra(clip, stored.params)
+            assert np.array_equal(stored.band_z, fresh.band_z)
+            assert np.array_equal(stored.band_zs, fresh.band_zs)
+            # format 5 makes the coarse sums exactly symmetric: a code at an edge
+            assert spectra_difference_deg(stored, fresh) <= PARAMS.coarse_step_deg
             assert stored.params == fresh.params and stored.joint_names == fresh.joint_names
         assert {r["clip"] for r in motif_query(archive, "path_repetition")} >= {"002_01"}
         hits = phrase_query(archive, "002_01", 0, 60)
         assert hits and hits[0].clip == "002_01" and 60 <= hits[0].start < 80
+        assert archive.check().ok
+
+
+def test_the_format_4_archive_opens_reads_and_queries(tmp_path):
+    """Clip files whose spectrum is stored as plain codes (format 4)."""
+    root = copy_of(FIXTURES / "archive-v4", tmp_path)
+    (root / "tmp").mkdir(exist_ok=True)
+    with Archive.open(root) as archive:
+        assert sorted(c["name"] for c in archive.list_clips()) == ["002_01", "09_06"]
+        assert archive.list_clips([("name", "09_06")])[0]["metadata"]["description"]
+        for name, source in (("09_06", CMU / "09_06.amc"), ("002_01", BVH)):
+            with ClipFile(archive.clip_path(name)) as f:
+                header = json.loads(f._h5["spectra"].attrs["header"])
+                assert f.version == 4 and "coding" not in header
+                stored = f.read_spectra()
+                assert np.array_equal(f._h5["spectra/band/z"][()], stored.band_z)  # plain codes
+            clip = archive.load_clip(name)
+            original = bmsdb.read_clip(source)
+            assert np.array_equal(clip.motion.values, original.motion.values)
+            assert np.array_equal(clip.quaternions, original.quaternions)
+            assert clip.motion.extras == original.motion.extras
+            assert stored.params.far_factor == 1       # every lag at 0.01°, as format 4 made it
+            fresh = clip_stored_spectra(clip)
+            assert np.array_equal(stored.band_z, fresh.band_z)
+            assert np.array_equal(stored.band_zs, fresh.band_zs)
+            assert spectra_difference_deg(stored, fresh) <= PARAMS.coarse_step_deg
+            assert stored.params == fresh.params
+            found = analyse_clip(clip, spectra=stored)
+            assert [(f.motif, f.start) for f in found.findings] == \
+                [(f.motif, f.start) for f in analyse_clip(clip).findings]
+        assert {r["clip"] for r in motif_query(archive, "path_repetition")} >= {"002_01"}
+        hits = phrase_query(archive, "002_01", 0, 60)
+        assert hits and hits[0].clip == "002_01" and 60 <= hits[0].start < 80
+        assert clip_motifs(archive, "09_06")["motifs"]
         assert archive.check().ok
 
 

@@ -31,6 +31,11 @@ no comparison can tell — and the band compresses to a fraction.
 Values are codes ``round(θ / step)`` in uint16, step 0.01° (error at most 0.005°;
 at 0.05° ties between neighbouring values moved or swapped weak state
 repetitions); ``NO_PAIR`` (65535) fills the band past the clip's end.
+``SpectraParams.far_step_deg`` can give the lags from ``exact_lags`` on a coarser
+step (codes still in 0.01° units, multiples of it); it is off by default: at
+0.1° the band of the 63 s Bandai-Namco dance stores in 12 % less, but a weak
+state repetition of CMU 55_27 whose pair lies just past the exact lags was no
+longer found from the band (README "Stored spectra").
 """
 from __future__ import annotations
 
@@ -46,8 +51,9 @@ from .matrices import bilateral_spectra, spectrum_tiles
 from .metrics import distance_from_angle, equivalent_angle
 
 #: Version of the stored layout (the clip-file format that introduced it; 4: its
-#: attributes in one JSON header, :mod:`bmsdb.store.hdf5`).
-LAYOUT_VERSION = 4
+#: attributes in one JSON header; 5: its arrays coded before gzip and the far lags
+#: in ``far_step_deg``, :mod:`bmsdb.store.hdf5`).
+LAYOUT_VERSION = 5
 #: The code of a band cell past the clip's end.
 NO_PAIR = np.iinfo(np.uint16).max
 #: Rows of the band computed at once (rows × (rows + W) values of each spectrum).
@@ -66,13 +72,33 @@ class SpectraParams:
     exact_lags: int = 240                    # analysis frames stored without ceiling
     far_ceiling_deg: float = 36.0
     step_deg: float = 0.01
+    #: the step of the lags from ``exact_lags`` on (0: ``step_deg``, as clip format 4
+    #: stored them); a multiple of ``step_deg``, the codes stay in ``step_deg``
+    far_step_deg: float = 0.0
     coarse_step_deg: float = 0.1             # pictures: a brightness level is 0.12° at 30°
     coarse_cells_per_frame: int = 32
     coarse_max_side: int = 1024
 
     @property
     def max_error_deg(self) -> float:
+        """At the exact lags (under ``exact_lags``)."""
         return self.step_deg / 2
+
+    @property
+    def far_factor(self) -> int:
+        """Codes per step of the far lags (1 when they have the exact lags' step)."""
+        if not self.far_step_deg:
+            return 1
+        factor = int(round(self.far_step_deg / self.step_deg))
+        if factor < 1 or abs(factor * self.step_deg - self.far_step_deg) > 1e-9 * factor:
+            raise ParameterError(f"far_step_deg {self.far_step_deg} is not a multiple of "
+                                 f"step_deg {self.step_deg}")
+        return factor
+
+    @property
+    def far_max_error_deg(self) -> float:
+        """At the lags from ``exact_lags`` on (below the ceiling)."""
+        return self.far_factor * self.step_deg / 2
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -102,6 +128,15 @@ def encode_angles(theta_deg, step_deg: float) -> np.ndarray:
     """Angles in degrees -> uint16 codes round(θ / step). Same shape."""
     top = NO_PAIR - 1
     return np.minimum(np.rint(np.asarray(theta_deg) / step_deg), top).astype(np.uint16)
+
+
+def encode_far(theta_deg, params: SpectraParams) -> np.ndarray:
+    """Angles at the far lags -> codes in ``step_deg`` that are multiples of
+    ``far_factor``: round(θ / far_step) · far_factor."""
+    factor = params.far_factor
+    top = (NO_PAIR - 1) // factor
+    steps = np.minimum(np.rint(np.asarray(theta_deg) / (factor * params.step_deg)), top)
+    return (steps * factor).astype(np.uint16)
 
 
 def decode_angles(codes, step_deg: float) -> np.ndarray:
@@ -224,6 +259,8 @@ def band_codes(q, twins, width: int, params: SpectraParams) -> tuple[np.ndarray,
             far = theta[:, params.exact_lags:]
             np.minimum(far, params.far_ceiling_deg, out=far)
             block = encode_angles(theta, params.step_deg)
+            if params.far_factor > 1:
+                block[:, params.exact_lags:] = encode_far(far, params)
             block[~inside] = NO_PAIR
             codes[r0:r1] = block
     return out[0], out[1]
@@ -259,6 +296,10 @@ def coarse_codes(q, twins, groups: np.ndarray, params: SpectraParams, tile: int 
             top = np.maximum.reduceat(np.maximum.reduceat(values, r_starts, axis=0),
                                       c_starts, axis=1)
             high[np.ix_(rb, cb)] = np.maximum(high[np.ix_(rb, cb)], top)
+    # Z and Z* are symmetric, their block sums and maxima too but for the order of
+    # the sums: made exactly so, the coarse level is stored as its upper triangle
+    sums = [0.5 * (s + s.T) for s in sums]
+    highs = [np.maximum(h, h.T) for h in highs]
     pairs = counts[:, None] * counts[None, :]
     step = params.coarse_step_deg
     means = [encode_angles(equivalent_angle(1.0 - s / pairs, params.metric), step) for s in sums]

@@ -77,6 +77,7 @@ from ..skeleton import Skeleton
 from ..versions import check_version, current
 from ..spectra.stored import LAYOUT_VERSION as SPECTRA_LAYOUT
 from ..spectra.stored import NO_PAIR, SpectraParams, StoredSpectra
+from . import planar
 from .encoding import decode_decimal, encode_decimal
 from .folder import QUATERNION_STORAGE, fsync_dir  # noqa: F401  (QUATERNION_STORAGE: as before)
 
@@ -177,8 +178,10 @@ def _write_motion(group: h5py.Group, motion: Motion) -> None:
         return
     _dataset(group, "mantissa", encoded.mantissa)
     _dataset(group, "exponent", encoded.exponent)
-    group.create_dataset("exception_index", data=encoded.exception_index)
-    group.create_dataset("exception_value", data=encoded.exception_value)
+    # gzipped since format 5 (a BVH's "-0" channel is an exception in every frame:
+    # 30 KB of the 63 s Bandai-Namco dance, 3 KB so)
+    _dataset(group, "exception_index", encoded.exception_index)
+    _dataset(group, "exception_value", encoded.exception_value)
 
 
 def _write_skeleton(group: h5py.Group, skeleton: Skeleton, text: str, skeleton_format: str,
@@ -204,6 +207,7 @@ def spectra_sha256(spectra: StoredSpectra) -> str:
 
 def _write_spectra(h5: h5py.Group, spectra: StoredSpectra) -> None:
     p = spectra.params
+    stored, coding = _code_spectra(spectra)
     group = h5.create_group("spectra", track_order=True)
     group.attrs["format_version"] = SPECTRA_LAYOUT
     _set_header(group, {
@@ -215,11 +219,53 @@ def _write_spectra(h5: h5py.Group, spectra: StoredSpectra) -> None:
         "angle": "theta = 2*arccos(1 - D), degrees" if p.metric == "paper"
                  else "theta = 2*arcsin(sqrt(D)), degrees",
         "step_deg": p.step_deg, "max_error_deg": p.max_error_deg,
+        "far_step_deg": p.far_factor * p.step_deg, "far_max_error_deg": p.far_max_error_deg,
         "coarse_step_deg": p.coarse_step_deg, "no_pair": int(NO_PAIR),
-        "codes_sha256": spectra_sha256(spectra)})
-    for name, array in spectra.arrays().items():
+        "codes_sha256": spectra_sha256(spectra), "coding": coding})
+    for name, array in stored.items():
         where, _, leaf = name.rpartition("/")
         _dataset(group.require_group(where) if where else group, leaf, array)
+
+
+def _code_spectra(spectra: StoredSpectra) -> tuple[dict, dict]:
+    """The arrays of ``/spectra`` as format 5 stores them, and how each is coded
+    (:mod:`bmsdb.store.planar`): the bands as planar residuals, their far lags in
+    far steps; the symmetric coarse matrices as their upper band, likewise. An
+    array the coder refuses (not the shape it expects) is stored as it is. Every
+    coded array is decoded again and compared before it is written."""
+    p = spectra.params
+    stored, coding = {}, {}
+    for name, array in spectra.arrays().items():
+        how = None
+        try:
+            if name.startswith("band/"):
+                how = {"predictor": "planar-band", "far_from": int(p.exact_lags),
+                       "far_factor": p.far_factor}
+                try:
+                    residuals = planar.encode_band(array, how["far_from"], how["far_factor"])
+                except ValueError:
+                    how["far_factor"] = 1
+                    residuals = planar.encode_band(array)
+            elif name.startswith("coarse/"):
+                how = {"predictor": "planar-symmetric"}
+                residuals = planar.encode_symmetric(array)
+        except ValueError:
+            how = None
+        if how is not None and np.array_equal(_decode_spectra_array(residuals, how), array):
+            stored[name], coding[name] = residuals, how
+        else:
+            stored[name] = array
+    return stored, coding
+
+
+def _decode_spectra_array(array: np.ndarray, how: dict | None) -> np.ndarray:
+    if how is None:
+        return array
+    if how["predictor"] == "planar-band":
+        return planar.decode_band(array, int(how["far_from"]), int(how["far_factor"]))
+    if how["predictor"] == "planar-symmetric":
+        return planar.decode_symmetric(array)
+    raise StoreError(f"unknown coding {how['predictor']!r} of a stored spectrum array")
 
 
 def _set_header(group: h5py.Group, header: dict) -> None:
@@ -512,9 +558,13 @@ class ClipFile:
         a = group_attrs(group)
         known = SpectraParams.__dataclass_fields__
         params = SpectraParams(**{k: v for k, v in a["params"].items() if k in known})
-        arrays = {name: self._read(group[name]) for name in
-                  ("frames", "band/z", "band/zs", "coarse/z_mean", "coarse/zs_mean",
-                   "coarse/z_min", "coarse/zs_min")}
+        coding = a.get("coding", {})        # format 5: coded arrays (bmsdb.store.planar)
+        try:
+            arrays = {name: _decode_spectra_array(self._read(group[name]), coding.get(name))
+                      for name in ("frames", "band/z", "band/zs", "coarse/z_mean",
+                                   "coarse/zs_mean", "coarse/z_min", "coarse/zs_min")}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StoreError(f"cannot read /spectra: {exc}", file=self.path) from None
         spectra = StoredSpectra(arrays["frames"], arrays["band/z"], arrays["band/zs"],
                                 int(a["block"]), arrays["coarse/z_mean"],
                                 arrays["coarse/zs_mean"], arrays["coarse/z_min"],
