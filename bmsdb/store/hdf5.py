@@ -1,6 +1,6 @@
 """One HDF5 file per clip: the file format, its writer and its reader.
 
-Layout, ``format_version`` 4. Every group carries its own ``format_version``
+Layout, ``format_version`` 5. Every group carries its own ``format_version``
 attribute and one more, ``header``: a JSON object of the group's fields (HDF5
 pays about 0.2 ms for each attribute it creates; version 3 kept each field as an
 attribute of its own, 48 in a clip, and JSON ones as JSON text)::
@@ -16,6 +16,7 @@ attribute of its own, 48 in a clip, and JSON ones as JSON text)::
                           writer needs, e.g. an AMC's header comments)
         mantissa (N, C) int, exponent (N, C) int8,         value = mantissa * 10**exponent
         exception_index (K,) int64, exception_value (K,)   flat positions kept as float64
+                                                           (gzipped since format 5)
         values (N, C) float64                              instead, when encoding="float64"
     /quaternions   (N, B, 4) w x y z, bone order of /skeleton/bone_names (absent
                    when the archive stores none: they follow from /motion exactly);
@@ -35,18 +36,31 @@ attribute of its own, 48 in a clip, and JSON ones as JSON text)::
                           params (every SpectraParams field), fps, clip_frames,
                           analysis_frames (M), rate, width (W), block, angle
                           ("theta = 2*arccos(1 - D), degrees"), step_deg (band),
-                          max_error_deg, coarse_step_deg, no_pair (65535), codes_sha256
+                          max_error_deg, far_step_deg, far_max_error_deg (the lags
+                          from params.exact_lags on), coarse_step_deg, no_pair
+                          (65535), codes_sha256 (of the decoded codes), coding
+                          ({array: how it is coded}; an array not named is plain)
         frames (M,) int32              the analysis frames, indices of clip frames
-        band/z, band/zs (M, W) uint16  round(theta/step_deg) of Z[i, i+k], Z*[i, i+k]
+        band/z, band/zs (M, W) uint16  round(theta/step_deg) of Z[i, i+k], Z*[i, i+k],
+                                       coded {"predictor": "planar-band", "far_from",
+                                       "far_factor"}: planar residuals, zig-zag
+                                       (:mod:`bmsdb.store.planar`)
         coarse/z_mean, coarse/zs_mean (P, P) uint16   angle of the block mean of Z, Z*
         coarse/z_min, coarse/zs_min (P, P) uint16     least angle in the block
-                                       (coarse codes in steps of coarse_step_deg)
+                                       (coarse codes in steps of coarse_step_deg),
+                                       coded {"predictor": "planar-symmetric"}: the
+                                       upper band (P, P) of the symmetric matrix, coded
+                                       as a band
+                                       
+Version 4 (kept as ``fixtures/archive-v4``) has the same groups with the
+spectrum's arrays as plain codes (no ``coding``; the same arrays, shapes and
+dtypes, so one name reads either after decoding) and the exceptions not gzipped.
 
 Version 3 (kept as ``fixtures/archive-v3``) has the same groups and arrays with
 each header field as an attribute (``/translation`` with ``unit="m"``).
 :func:`group_attrs` reads either. Version 2 has no /spectra (``check --repair``
 adds one without touching the rest; the root keeps its version, and /spectra
-says its own, 4). Version 1 (bmsdb 0.1,
+says its own, 5). Version 1 (bmsdb 0.1,
 AMC only) is still read: its /skeleton has ``asf_text``, ``asf_sha256``,
 ``bone_names`` and ``length_unit``, its /motion ``asf_header`` and ``comments``
 attributes. The spectrum is not in the payload hash: it is derived, and repair
