@@ -56,7 +56,25 @@ def test_rare_values_are_kept_as_exceptions():
     assert same_bits(roundtrip(values), values)
 
 
-def test_negative_zero_and_nan_are_refused():
-    assert encode_decimal(np.array([-0.0, 1.0])) is None
+def test_negative_zero_has_a_code_and_nan_is_refused():
+    values = np.array([-0.0, 1.0, 0.0, -0.0, -2.5])
+    encoded = encode_decimal(values)
+    assert encoded is not None and len(encoded.exception_index) == 0
+    assert same_bits(roundtrip(values), values)
+    assert np.signbit(roundtrip(values)).tolist() == [True, False, False, True, True]
     assert encode_decimal(np.array([np.nan, 1.0])) is None
     assert roundtrip(np.zeros((0, 3))).shape == (0, 3)
+
+
+def test_a_bvh_whose_channels_print_minus_zero_is_coded_exactly():
+    """Bandai-Namco files print whole channels as "-0.000000": the values keep
+    their decimal coding (not float64) and come back bit for bit."""
+    from conftest import SHARED_CMU
+    path = SHARED_CMU.parent / "bvh" / "bandai" / "dataset-1_bow_normal_001.bvh"
+    values = bmsdb.read_clip(path).motion.values
+    assert ((values == 0) & np.signbit(values)).sum() > 100
+    encoded = encode_decimal(values)
+    assert encoded is not None
+    kept = encoded.exception_value
+    assert not ((kept == 0) & np.signbit(kept)).any()   # none of them an exception
+    assert same_bits(roundtrip(values), values)

@@ -6,8 +6,9 @@ small integer mantissa ``m``, and IEEE division and multiplication are correctly
 rounded, so ``m / 10^-e`` (or ``m · 10^e``) gives back the very same double when
 ``m`` and the power of ten are exact doubles. Integers shuffle and gzip to about a
 third of the float64 bytes. Every value is checked after encoding; the few that
-do not come back bit for bit (−0.0, 1e-30, 17-digit text, a parser that rounded
-differently) are kept aside as float64 exceptions, and an array where they are
+do not come back bit for bit (1e-30, 17-digit text, a parser that rounded
+differently) are kept aside as float64 exceptions (−0.0 has an exponent code of its
+own), and an array where they are
 common is left to be stored as float64.
 """
 from __future__ import annotations
@@ -22,6 +23,10 @@ MAX_DIGITS = 15
 _POW10 = 10.0 ** np.arange(23)
 #: More exceptions than this fraction of the values: not worth encoding.
 MAX_EXCEPTION_FRACTION = 0.01
+#: The exponent that marks −0.0 (mantissa 0): BVH exporters print "-0.000000" for
+#: whole channels, which as exceptions sent short clips' values to float64 (clip
+#: format 5; earlier files never hold it, so they decode as before).
+NEGATIVE_ZERO = np.int8(127)
 
 
 @dataclass(frozen=True)
@@ -47,7 +52,9 @@ def encode_decimal(values: np.ndarray) -> DecimalArray | None:
     magnitude[nonzero] = np.floor(np.log10(np.abs(flat[nonzero]))).astype(np.int64)
     mantissa = np.zeros(flat.shape, np.int64)
     exponent = np.zeros(flat.shape, np.int64)
-    pending = np.arange(flat.size)
+    negative_zero = (flat == 0) & np.signbit(flat)
+    exponent[negative_zero] = NEGATIVE_ZERO
+    pending = np.flatnonzero(~negative_zero)
     # Shortest mantissa first: smaller integers compress better.
     for digits in range(1, MAX_DIGITS + 1):
         if pending.size == 0:
@@ -73,7 +80,9 @@ def decode_decimal(mantissa: np.ndarray, exponent: np.ndarray,
                    exception_index: np.ndarray | None = None,
                    exception_value: np.ndarray | None = None) -> np.ndarray:
     """float64 values from the parts of a :class:`DecimalArray`."""
-    out = _decode(np.asarray(mantissa, np.float64), np.asarray(exponent, np.int64))
+    exponent = np.asarray(exponent, np.int64)
+    out = _decode(np.asarray(mantissa, np.float64), exponent)
+    out[exponent == NEGATIVE_ZERO] = -0.0
     if exception_index is not None and len(exception_index):
         out.reshape(-1)[np.asarray(exception_index, np.int64)] = exception_value
     return out
