@@ -1,6 +1,6 @@
 """One HDF5 file per clip: the file format, its writer and its reader.
 
-Layout, ``format_version`` 4. Every group carries its own ``format_version``
+Layout, ``format_version`` 5. Every group carries its own ``format_version``
 attribute and one more, ``header``: a JSON object of the group's fields (HDF5
 pays about 0.2 ms for each attribute it creates; version 3 kept each field as an
 attribute of its own, 48 in a clip, and JSON ones as JSON text)::
@@ -16,6 +16,7 @@ attribute of its own, 48 in a clip, and JSON ones as JSON text)::
                           writer needs, e.g. an AMC's header comments)
         mantissa (N, C) int, exponent (N, C) int8,         value = mantissa * 10**exponent
         exception_index (K,) int64, exception_value (K,)   flat positions kept as float64
+                                                           (gzipped since format 5)
         values (N, C) float64                              instead, when encoding="float64"
     /quaternions   (N, B, 4) w x y z, bone order of /skeleton/bone_names (absent
                    when the archive stores none: they follow from /motion exactly);
@@ -35,18 +36,31 @@ attribute of its own, 48 in a clip, and JSON ones as JSON text)::
                           params (every SpectraParams field), fps, clip_frames,
                           analysis_frames (M), rate, width (W), block, angle
                           ("theta = 2*arccos(1 - D), degrees"), step_deg (band),
-                          max_error_deg, coarse_step_deg, no_pair (65535), codes_sha256
+                          max_error_deg, far_step_deg, far_max_error_deg (the lags
+                          from params.exact_lags on), coarse_step_deg, no_pair
+                          (65535), codes_sha256 (of the decoded codes), coding
+                          ({array: how it is coded}; an array not named is plain)
         frames (M,) int32              the analysis frames, indices of clip frames
-        band/z, band/zs (M, W) uint16  round(theta/step_deg) of Z[i, i+k], Z*[i, i+k]
+        band/z, band/zs (M, W) uint16  round(theta/step_deg) of Z[i, i+k], Z*[i, i+k],
+                                       coded {"predictor": "planar-band", "far_from",
+                                       "far_factor"}: planar residuals, zig-zag
+                                       (:mod:`bmsdb.store.planar`)
         coarse/z_mean, coarse/zs_mean (P, P) uint16   angle of the block mean of Z, Z*
         coarse/z_min, coarse/zs_min (P, P) uint16     least angle in the block
-                                       (coarse codes in steps of coarse_step_deg)
+                                       (coarse codes in steps of coarse_step_deg),
+                                       coded {"predictor": "planar-symmetric"}: the
+                                       upper band (P, P) of the symmetric matrix, coded
+                                       as a band
+                                       
+Version 4 (kept as ``fixtures/archive-v4``) has the same groups with the
+spectrum's arrays as plain codes (no ``coding``; the same arrays, shapes and
+dtypes, so one name reads either after decoding) and the exceptions not gzipped.
 
 Version 3 (kept as ``fixtures/archive-v3``) has the same groups and arrays with
 each header field as an attribute (``/translation`` with ``unit="m"``).
 :func:`group_attrs` reads either. Version 2 has no /spectra (``check --repair``
 adds one without touching the rest; the root keeps its version, and /spectra
-says its own, 4). Version 1 (bmsdb 0.1,
+says its own, 5). Version 1 (bmsdb 0.1,
 AMC only) is still read: its /skeleton has ``asf_text``, ``asf_sha256``,
 ``bone_names`` and ``length_unit``, its /motion ``asf_header`` and ``comments``
 attributes. The spectrum is not in the payload hash: it is derived, and repair
@@ -77,6 +91,7 @@ from ..skeleton import Skeleton
 from ..versions import check_version, current
 from ..spectra.stored import LAYOUT_VERSION as SPECTRA_LAYOUT
 from ..spectra.stored import NO_PAIR, SpectraParams, StoredSpectra
+from . import planar
 from .encoding import decode_decimal, encode_decimal
 from .folder import QUATERNION_STORAGE, fsync_dir  # noqa: F401  (QUATERNION_STORAGE: as before)
 
@@ -177,8 +192,10 @@ def _write_motion(group: h5py.Group, motion: Motion) -> None:
         return
     _dataset(group, "mantissa", encoded.mantissa)
     _dataset(group, "exponent", encoded.exponent)
-    group.create_dataset("exception_index", data=encoded.exception_index)
-    group.create_dataset("exception_value", data=encoded.exception_value)
+    # gzipped since format 5 (a BVH's "-0" channel is an exception in every frame:
+    # 30 KB of the 63 s Bandai-Namco dance, 3 KB so)
+    _dataset(group, "exception_index", encoded.exception_index)
+    _dataset(group, "exception_value", encoded.exception_value)
 
 
 def _write_skeleton(group: h5py.Group, skeleton: Skeleton, text: str, skeleton_format: str,
@@ -204,6 +221,7 @@ def spectra_sha256(spectra: StoredSpectra) -> str:
 
 def _write_spectra(h5: h5py.Group, spectra: StoredSpectra) -> None:
     p = spectra.params
+    stored, coding = _code_spectra(spectra)
     group = h5.create_group("spectra", track_order=True)
     group.attrs["format_version"] = SPECTRA_LAYOUT
     _set_header(group, {
@@ -215,11 +233,53 @@ def _write_spectra(h5: h5py.Group, spectra: StoredSpectra) -> None:
         "angle": "theta = 2*arccos(1 - D), degrees" if p.metric == "paper"
                  else "theta = 2*arcsin(sqrt(D)), degrees",
         "step_deg": p.step_deg, "max_error_deg": p.max_error_deg,
+        "far_step_deg": p.far_factor * p.step_deg, "far_max_error_deg": p.far_max_error_deg,
         "coarse_step_deg": p.coarse_step_deg, "no_pair": int(NO_PAIR),
-        "codes_sha256": spectra_sha256(spectra)})
-    for name, array in spectra.arrays().items():
+        "codes_sha256": spectra_sha256(spectra), "coding": coding})
+    for name, array in stored.items():
         where, _, leaf = name.rpartition("/")
         _dataset(group.require_group(where) if where else group, leaf, array)
+
+
+def _code_spectra(spectra: StoredSpectra) -> tuple[dict, dict]:
+    """The arrays of ``/spectra`` as format 5 stores them, and how each is coded
+    (:mod:`bmsdb.store.planar`): the bands as planar residuals, their far lags in
+    far steps; the symmetric coarse matrices as their upper band, likewise. An
+    array the coder refuses (not the shape it expects) is stored as it is. Every
+    coded array is decoded again and compared before it is written."""
+    p = spectra.params
+    stored, coding = {}, {}
+    for name, array in spectra.arrays().items():
+        how = None
+        try:
+            if name.startswith("band/"):
+                how = {"predictor": "planar-band", "far_from": int(p.exact_lags),
+                       "far_factor": p.far_factor}
+                try:
+                    residuals = planar.encode_band(array, how["far_from"], how["far_factor"])
+                except ValueError:
+                    how["far_factor"] = 1
+                    residuals = planar.encode_band(array)
+            elif name.startswith("coarse/"):
+                how = {"predictor": "planar-symmetric"}
+                residuals = planar.encode_symmetric(array)
+        except ValueError:
+            how = None
+        if how is not None and np.array_equal(_decode_spectra_array(residuals, how), array):
+            stored[name], coding[name] = residuals, how
+        else:
+            stored[name] = array
+    return stored, coding
+
+
+def _decode_spectra_array(array: np.ndarray, how: dict | None) -> np.ndarray:
+    if how is None:
+        return array
+    if how["predictor"] == "planar-band":
+        return planar.decode_band(array, int(how["far_from"]), int(how["far_factor"]))
+    if how["predictor"] == "planar-symmetric":
+        return planar.decode_symmetric(array)
+    raise StoreError(f"unknown coding {how['predictor']!r} of a stored spectrum array")
 
 
 def _set_header(group: h5py.Group, header: dict) -> None:
@@ -517,9 +577,13 @@ class ClipFile:
         a = group_attrs(group)
         known = SpectraParams.__dataclass_fields__
         params = SpectraParams(**{k: v for k, v in a["params"].items() if k in known})
-        arrays = {name: self._read(group[name]) for name in
-                  ("frames", "band/z", "band/zs", "coarse/z_mean", "coarse/zs_mean",
-                   "coarse/z_min", "coarse/zs_min")}
+        coding = a.get("coding", {})        # format 5: coded arrays (bmsdb.store.planar)
+        try:
+            arrays = {name: _decode_spectra_array(self._read(group[name]), coding.get(name))
+                      for name in ("frames", "band/z", "band/zs", "coarse/z_mean",
+                                   "coarse/zs_mean", "coarse/z_min", "coarse/zs_min")}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StoreError(f"cannot read /spectra: {exc}", file=self.path) from None
         spectra = StoredSpectra(arrays["frames"], arrays["band/z"], arrays["band/zs"],
                                 int(a["block"]), arrays["coarse/z_mean"],
                                 arrays["coarse/zs_mean"], arrays["coarse/z_min"],
