@@ -22,6 +22,7 @@ import pytest
 from PIL import Image
 
 from bmsdb.archive import Archive
+from bmsdb.errors import NotFoundError
 from bmsdb.motifs import MOTIFS, analyse_clip
 from bmsdb.picture import stored_picture
 from bmsdb.retrieval import clip_motifs, clips_with_motif, phrase_query
@@ -585,3 +586,29 @@ def test_bmsdb_serve_without_an_archive(tmp_path, capsys):
     from bmsdb_cli.main import main
     assert main(["--store", os.fspath(tmp_path / "none"), "serve"]) == 3
     assert "no archive" in capsys.readouterr().err
+
+
+def test_clip_facts_are_asked_once_a_second_and_a_removed_clip_is_refused(store, tmp_path, monkeypatch):
+    """Every request names a clip; the catalogue is asked again only after
+    FACTS_TTL_S, and a clip removed meanwhile still answers 404, not a crash."""
+    from bmsdb.web import service as service_module
+    copy = tmp_path / "copy"
+    shutil.copytree(store, copy)
+    with Archive.open(copy) as archive:
+        service = BrowserService(archive)
+        asked = []
+        real = archive.catalogue.clip_facts
+        monkeypatch.setattr(archive.catalogue, "clip_facts", lambda n: asked.append(n) or real(n))
+        first = service.key("60_10")
+        assert service.key("60_10") == first and asked == ["60_10"]
+        clock = [time.monotonic()]
+        monkeypatch.setattr(service_module.time, "monotonic", lambda: clock[0])
+        clock[0] += service_module.FACTS_TTL_S + 0.01
+        assert service.key("60_10") == first and asked == ["60_10", "60_10"]
+        archive.remove("60_10")
+        with pytest.raises(NotFoundError):
+            service.describe("60_10")          # still trusted, but its row is gone
+        clock[0] += service_module.FACTS_TTL_S + 0.01
+        with pytest.raises(NotFoundError):
+            service.key("60_10")
+        service.close()

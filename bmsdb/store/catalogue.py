@@ -51,7 +51,10 @@ def make_engine(url: str) -> Engine:
     try:
         if parsed.get_backend_name() == "sqlite":
             parsed = _read_only_sqlite(parsed)
-            engine = create_engine(parsed, connect_args={"timeout": BUSY_TIMEOUT_S})
+            # a pool as large as a server's threads: past the default 5 (+10 overflow)
+            # every request opened and closed a connection of its own
+            engine = create_engine(parsed, connect_args={"timeout": BUSY_TIMEOUT_S},
+                                   pool_size=SQLITE_POOL, max_overflow=SQLITE_POOL)
             event.listen(engine, "connect", _sqlite_on_connect)
         else:
             engine = create_engine(parsed, pool_pre_ping=True)
@@ -59,6 +62,10 @@ def make_engine(url: str) -> Engine:
         raise StoreError(f"no database driver for {parsed.drivername!r} ({exc}); for "
                          "PostgreSQL install bmsdb[postgres]") from None
     return engine
+
+
+#: SQLite connections kept open (cheap: a file handle and a page cache each).
+SQLITE_POOL = 24
 
 
 def _with_installed_driver(url):

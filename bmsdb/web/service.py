@@ -35,6 +35,7 @@ import json
 import logging
 import os
 import threading
+import time
 from collections import OrderedDict
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FutureTimeout
@@ -63,6 +64,8 @@ log = logging.getLogger("bmsdb.web")
 #: Pictures and poses kept in memory; with the pose index of ~450,000 frames
 #: (~300 MB) the server stays near 500 MB resident.
 DEFAULT_CACHE_BYTES = 128 << 20
+#: How long a clip's catalogue facts are trusted before they are asked again.
+FACTS_TTL_S = 1.0
 #: Rows of the archive page per request unless asked otherwise.
 DEFAULT_PAGE = 100
 #: Heavy jobs waiting beyond those running before requests are refused (503).
@@ -219,7 +222,10 @@ class PoseIndexHolder:
             files = (st.st_mtime_ns, st.st_size, st.st_ino)
         except OSError:
             files = None
-        return files, self.archive.catalogue.checksum()
+        # clips come and go with new ids (never reused), and a clip's payload never
+        # changes under its id: (count, highest id) tells what the whole checksum
+        # told, without reading every row on every query
+        return files, self.archive.catalogue.stamp()
 
     def get(self):
         stamp = self._current_stamp()
@@ -315,6 +321,7 @@ class BrowserService:
         self.pose_index = PoseIndexHolder(archive)
         self._building = OncePerKey()
         self._metadata_keys: tuple | None = None   # (catalogue stamp, keys)
+        self._facts: dict[str, tuple[ClipKey, float]] = {}   # name -> (key, when asked)
         self.warm_state = {"state": "off", "done": 0, "total": 0, "prepared": False}
 
     def close(self) -> None:
@@ -323,11 +330,22 @@ class BrowserService:
     # ---- clips by name (the catalogue is the only way in) ------------------------
     def key(self, name: str) -> ClipKey:
         """The catalogue's clip of this name; NotFoundError if there is none. Names
-        are looked up, never used as paths."""
+        are looked up, never used as paths. An answer is kept for ``FACTS_TTL_S``:
+        every request asks, and under load each catalogue round trip waited its
+        turn for the GIL (half the server's samples were in SQL); a clip removed
+        meanwhile is then refused by its file's lookup instead."""
         if not isinstance(name, str) or not name or len(name) > 256:
             raise NotFoundError(f"no clip named {name!r} in the archive")
+        now = time.monotonic()
+        known = self._facts.get(name)
+        if known is not None and now - known[1] < FACTS_TTL_S:
+            return known[0]
         row = self.archive.catalogue.clip_facts(name)
-        return ClipKey(row.name, row.content_sha256, float(row.fps), int(row.frames))
+        key = ClipKey(row.name, row.content_sha256, float(row.fps), int(row.frames))
+        if len(self._facts) > 10_000:
+            self._facts.clear()
+        self._facts[name] = (key, now)
+        return key
 
     def view(self, name: str) -> ClipView:
         key = self.key(name)
