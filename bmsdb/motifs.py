@@ -233,10 +233,10 @@ def diagonal_runs(angle: np.ndarray, limit_deg: float, min_len: int, min_lag: in
     """
     n = angle.shape[0]
     found = []
-    for lag in range(min_lag, n - min_len + 1):
+    lags = np.arange(min_lag, n - min_len + 1)
+    # most lags have nothing under the limit at all: those are told for all lags at once
+    for lag in lags[~(_diagonal_minima(angle, lags) >= limit_deg)].tolist():
         d = np.diagonal(angle, lag)
-        if d.min() >= limit_deg:      # most lags: nothing under the limit at all
-            continue
         for a, b in _runs(_smooth(d, smooth) < limit_deg):
             if b - a >= min_len:
                 found.append((lag, a, b, float(d[a:b].mean())))
@@ -254,21 +254,49 @@ def anti_diagonal_runs(angle: np.ndarray, limit_deg: float, min_len: int, reach:
     n = angle.shape[0]
     flipped = angle[:, ::-1]
     found = []
-    for k in range(2 * min_len, 2 * n - 2 * min_len):
+    ks = np.arange(2 * min_len, max(2 * min_len, 2 * n - 2 * min_len))
+    # the run must reach the axis: the innermost samples must be low already (told
+    # for every anti-diagonal at once; most have none)
+    near = _near_axis_minima(angle, 2 * reach + smooth)
+    for k in ks[~(near[ks] >= limit_deg)].tolist():
         # anti-diagonal k: pairs (i, k - i); flipped column n-1-(k-i)
         i0 = max(0, k - (n - 1))
         count = (k + 1) // 2 - i0          # elements with i < k - i
         if count < min_len:
             continue
         d = np.diagonal(flipped, (n - 1) - k)[:count]
-        # the run must reach the axis: the innermost samples must be low already
-        if d[max(0, count - 2 * reach - smooth):].min() >= limit_deg:
-            continue
         for a, b in _runs(_smooth(d, smooth) < limit_deg):
             gap = (k - (i0 + b - 1)) - (i0 + b - 1)   # j - i at the inner end
             if b - a >= min_len and gap <= 2 * reach:
                 found.append((k, i0 + a, i0 + b, float(d[a:b].mean())))
     return _suppress_neighbours(found)
+
+
+def _diagonal_minima(angle: np.ndarray, lags: np.ndarray, block: int = 64) -> np.ndarray:
+    """min of each off-diagonal ``angle[i, i + lag]``, (N, N), (L,) -> (L,); lags
+    in blocks, so the gathered values stay small."""
+    n = angle.shape[0]
+    out = np.empty(lags.size)
+    rows = np.arange(n)
+    for s in range(0, lags.size, block):
+        part = lags[s:s + block, None]
+        cols = rows[None, :] + part
+        values = angle[rows[None, :], np.minimum(cols, n - 1)]
+        out[s:s + block] = np.where(cols < n, values, np.inf).min(axis=1)
+    return out
+
+
+def _near_axis_minima(angle: np.ndarray, count: int) -> np.ndarray:
+    """For each anti-diagonal k = i + j, the least angle[i, j] among its ``count``
+    pairs with i < j nearest the identity axis (j − i = 1, 3, … for odd k; 2, 4, …
+    for even k). (N, N) -> (2N,)."""
+    n = angle.shape[0]
+    out = np.full(2 * n, np.inf)
+    for gap in range(1, 2 * count + 1):
+        i = np.arange(n - gap)
+        k = 2 * i + gap
+        out[k] = np.minimum(out[k], angle[i, i + gap])   # one pair per k and gap
+    return out
 
 
 def _suppress_neighbours(found):

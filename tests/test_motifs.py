@@ -134,3 +134,24 @@ def test_bad_inputs():
     with pytest.raises(ParameterError):
         detect_motifs(np.zeros((4, 4)), np.zeros((4, 4)), np.zeros(3), 30)
     assert segment(np.zeros((10, 10)), 30) == [(0, 10)]
+
+
+def test_the_vectorised_prechecks_equal_the_loops_they_replace():
+    """The least angle of every off-diagonal, and of every anti-diagonal's pairs
+    nearest the axis, as the per-diagonal loops took them (random and real)."""
+    from bmsdb.motifs import _diagonal_minima, _near_axis_minima
+    rng = np.random.default_rng(5)
+    for n in (1, 2, 7, 70, 131):
+        a = rng.random((n, n)) * 40
+        a = np.minimum(a, a.T)
+        lags = np.arange(0, n)
+        assert np.array_equal(_diagonal_minima(a, lags, block=8),
+                              [np.diagonal(a, lag).min() for lag in lags])
+        for count in (1, 4, 19):
+            near = _near_axis_minima(a, count)
+            for k in range(2 * n - 1):
+                i0 = max(0, k - (n - 1))
+                m = (k + 1) // 2 - i0
+                d = np.diagonal(a[:, ::-1], (n - 1) - k)[:m]
+                expected = d[max(0, m - count):].min() if m > 0 else np.inf
+                assert near[k] == expected, (n, count, k)
