@@ -314,61 +314,33 @@ def test_the_check_recomputes_an_even_sample():
     assert sample_rows(rows[:5], 8) == rows[:5]
 
 
-def test_the_format_3_archive_opens_reads_and_queries(tmp_path):
-    """Clip files whose groups keep each field as its own attribute (format 3)."""
-    root = copy_of(FIXTURES / "archive-v3", tmp_path)
+def _check_an_old_archive(root, version: int, check_file) -> None:
+    """An archive kept from an older clip format: its two clips read back exactly
+    as their sources, their stored spectra equal a recomputation with the file's
+    own parameters, and motif and phrase queries and check answer. ``check_file``
+    (ClipFile, name) asserts what is particular to the format and returns the
+    stored spectrum."""
     (root / "tmp").mkdir(exist_ok=True)
     with Archive.open(root) as archive:
         assert sorted(c["name"] for c in archive.list_clips()) == ["002_01", "09_06"]
         assert archive.list_clips([("name", "09_06")])[0]["metadata"]["description"]
         for name, source in (("09_06", CMU / "09_06.amc"), ("002_01", BVH)):
             with ClipFile(archive.clip_path(name)) as f:
-                assert f.version == 3 and "header" not in f._h5.attrs
-                stored = f.read_spectra()
-                assert f.skeleton_format == ("asf" if name == "09_06" else "bvh")
-                assert name == "09_06" or f.read_options["unit"] in ("cm", "m", "inch", "mm")
+                assert f.version == version
+                stored = check_file(f, name)
             clip = archive.load_clip(name)
             original = bmsdb.read_clip(source)
             assert np.array_equal(clip.motion.values, original.motion.values)
             assert np.array_equal(clip.quaternions, original.quaternions)
             assert clip.motion.layout == original.motion.layout
             assert clip.motion.extras == original.motion.extras
+            assert stored.params.far_factor == 1       # every lag at 0.01°, as made then
             fresh = clip_stored_spectra(clip, stored.params)
             assert np.array_equal(stored.band_z, fresh.band_z)
             assert np.array_equal(stored.band_zs, fresh.band_zs)
             # format 5 makes the coarse sums exactly symmetric: a code at an edge
             assert spectra_difference_deg(stored, fresh) <= PARAMS.coarse_step_deg
             assert stored.params == fresh.params and stored.joint_names == fresh.joint_names
-        assert {r["clip"] for r in motif_query(archive, "path_repetition")} >= {"002_01"}
-        hits = phrase_query(archive, "002_01", 0, 60)
-        assert hits and hits[0].clip == "002_01" and 60 <= hits[0].start < 80
-        assert archive.check().ok
-
-
-def test_the_format_4_archive_opens_reads_and_queries(tmp_path):
-    """Clip files whose spectrum is stored as plain codes (format 4)."""
-    root = copy_of(FIXTURES / "archive-v4", tmp_path)
-    (root / "tmp").mkdir(exist_ok=True)
-    with Archive.open(root) as archive:
-        assert sorted(c["name"] for c in archive.list_clips()) == ["002_01", "09_06"]
-        assert archive.list_clips([("name", "09_06")])[0]["metadata"]["description"]
-        for name, source in (("09_06", CMU / "09_06.amc"), ("002_01", BVH)):
-            with ClipFile(archive.clip_path(name)) as f:
-                header = json.loads(f._h5["spectra"].attrs["header"])
-                assert f.version == 4 and "coding" not in header
-                stored = f.read_spectra()
-                assert np.array_equal(f._h5["spectra/band/z"][()], stored.band_z)  # plain codes
-            clip = archive.load_clip(name)
-            original = bmsdb.read_clip(source)
-            assert np.array_equal(clip.motion.values, original.motion.values)
-            assert np.array_equal(clip.quaternions, original.quaternions)
-            assert clip.motion.extras == original.motion.extras
-            assert stored.params.far_factor == 1       # every lag at 0.01°, as format 4 made it
-            fresh = clip_stored_spectra(clip)
-            assert np.array_equal(stored.band_z, fresh.band_z)
-            assert np.array_equal(stored.band_zs, fresh.band_zs)
-            assert spectra_difference_deg(stored, fresh) <= PARAMS.coarse_step_deg
-            assert stored.params == fresh.params
             found = analyse_clip(clip, spectra=stored)
             assert [(f.motif, f.start) for f in found.findings] == \
                 [(f.motif, f.start) for f in analyse_clip(clip).findings]
@@ -377,6 +349,27 @@ def test_the_format_4_archive_opens_reads_and_queries(tmp_path):
         assert hits and hits[0].clip == "002_01" and 60 <= hits[0].start < 80
         assert clip_motifs(archive, "09_06")["motifs"]
         assert archive.check().ok
+
+
+def test_the_format_3_archive_opens_reads_and_queries(tmp_path):
+    """Clip files whose groups keep each field as its own attribute (format 3)."""
+    def check_file(f, name):
+        assert "header" not in f._h5.attrs
+        assert f.skeleton_format == ("asf" if name == "09_06" else "bvh")
+        assert name == "09_06" or f.read_options["unit"] in ("cm", "m", "inch", "mm")
+        return f.read_spectra()
+    _check_an_old_archive(copy_of(FIXTURES / "archive-v3", tmp_path), 3, check_file)
+
+
+def test_the_format_4_archive_opens_reads_and_queries(tmp_path):
+    """Clip files whose spectrum is stored as plain codes (format 4)."""
+    def check_file(f, name):
+        header = json.loads(f._h5["spectra"].attrs["header"])
+        assert "coding" not in header
+        stored = f.read_spectra()
+        assert np.array_equal(f._h5["spectra/band/z"][()], stored.band_z)  # plain codes
+        return stored
+    _check_an_old_archive(copy_of(FIXTURES / "archive-v4", tmp_path), 4, check_file)
 
 
 def test_the_format_2_archive_opens_queries_and_gains_spectra(tmp_path):
