@@ -171,6 +171,16 @@ def _smooth(x: np.ndarray, width: int) -> np.ndarray:
     return num / den
 
 
+def _smoothed_runs(x: np.ndarray, width: int, limit: float) -> list[tuple[int, int]]:
+    """``_runs(_smooth(x, width) < limit)``; compiled for the width of every
+    default (3 analysis frames), where a Python call a diagonal was most of the
+    path and palindrome detectors' time."""
+    if width != 3 or x.size == 0:
+        return _runs(_smooth(x, width) < limit)
+    from ._motif_kernel import smoothed_runs
+    return [(int(a), int(b)) for a, b in smoothed_runs(np.asarray(x, np.float64), float(limit))]
+
+
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, end) of each run of True."""
     if mask.size == 0:
@@ -237,7 +247,7 @@ def diagonal_runs(angle: np.ndarray, limit_deg: float, min_len: int, min_lag: in
     # most lags have nothing under the limit at all: those are told for all lags at once
     for lag in lags[~(_diagonal_minima(angle, lags) >= limit_deg)].tolist():
         d = np.diagonal(angle, lag)
-        for a, b in _runs(_smooth(d, smooth) < limit_deg):
+        for a, b in _smoothed_runs(d, smooth, limit_deg):
             if b - a >= min_len:
                 found.append((lag, a, b, float(d[a:b].mean())))
     return _suppress_neighbours(found)
@@ -265,7 +275,7 @@ def anti_diagonal_runs(angle: np.ndarray, limit_deg: float, min_len: int, reach:
         if count < min_len:
             continue
         d = np.diagonal(flipped, (n - 1) - k)[:count]
-        for a, b in _runs(_smooth(d, smooth) < limit_deg):
+        for a, b in _smoothed_runs(d, smooth, limit_deg):
             gap = (k - (i0 + b - 1)) - (i0 + b - 1)   # j - i at the inner end
             if b - a >= min_len and gap <= 2 * reach:
                 found.append((k, i0 + a, i0 + b, float(d[a:b].mean())))

@@ -155,3 +155,18 @@ def test_the_vectorised_prechecks_equal_the_loops_they_replace():
                 d = np.diagonal(a[:, ::-1], (n - 1) - k)[:m]
                 expected = d[max(0, m - count):].min() if m > 0 else np.inf
                 assert near[k] == expected, (n, count, k)
+
+
+def test_the_compiled_runs_equal_smoothing_then_runs():
+    """The compiled 3-frame runs give what numpy's moving average and run split
+    give, on quantised codes with many values at the limit (ties must fall alike)."""
+    from bmsdb.motifs import _runs, _smooth, _smoothed_runs
+    rng = np.random.default_rng(11)
+    for trial in range(3000):
+        m, limit = int(rng.integers(1, 200)), float(rng.uniform(1, 20))
+        spread = 30.0 if trial % 2 else 0.05
+        x = np.round(rng.uniform(limit - spread, limit + spread, m) / 0.01) * 0.01
+        assert _smoothed_runs(x, 3, limit) == _runs(_smooth(x, 3) < limit), trial
+        view = np.vstack([x, x])[:, ::-1][0]            # a strided view, as np.diagonal gives
+        assert _smoothed_runs(view, 3, limit) == _runs(_smooth(view, 3) < limit)
+    assert _smoothed_runs(np.array([1.0, 9.0]), 5, 4.0) == _runs(_smooth(np.array([1.0, 9.0]), 5) < 4.0)
