@@ -39,3 +39,23 @@ def smoothed_runs(x, limit):  # pragma: no cover - compiled
         out[runs, 1] = m
         runs += 1
     return out[:runs]
+
+
+@njit(cache=True, nogil=True)
+def windowed_lag_profiles(angle, starts, window, max_lag):  # pragma: no cover - compiled
+    """angle (N, N) float64, starts (K,) int64 -> (K, max_lag + 1): the mean of
+    angle[i, i + lag] over i in [s, s + window − lag) for each start s, from a
+    running sum along each diagonal added left to right (as ``np.cumsum`` adds)."""
+    n = angle.shape[0]
+    out = np.empty((starts.size, max_lag + 1))
+    sums = np.empty(n + 1)
+    for lag in range(max_lag + 1):
+        sums[0] = 0.0
+        acc = 0.0
+        for i in range(n - lag):
+            acc = acc + angle[i, i + lag] if i else angle[0, lag]
+            sums[i + 1] = acc
+        count = window - lag
+        for k in range(starts.size):
+            out[k, lag] = (sums[starts[k] + count] - sums[starts[k]]) / count
+    return out

@@ -487,13 +487,9 @@ def windowed_lag_profiles(angle: np.ndarray, starts, window: int, max_lag: int) 
     lag l = mean of angle[i, i + l] for i in [s_k, s_k + window − l). Running sums
     along each diagonal, so every window costs O(max_lag).
     (N, N), K starts -> (K, max_lag + 1)."""
-    starts = np.asarray(starts, dtype=np.intp)
-    out = np.empty((starts.size, max_lag + 1))
-    for lag in range(max_lag + 1):
-        sums = np.concatenate([[0.0], np.cumsum(np.diagonal(angle, lag))])
-        count = window - lag
-        out[:, lag] = (sums[starts + count] - sums[starts]) / count
-    return out
+    from ._motif_kernel import windowed_lag_profiles as compiled   # tests/ keep the numpy form
+    return compiled(np.ascontiguousarray(angle, dtype=np.float64),
+                    np.asarray(starts, dtype=np.int64), int(window), int(max_lag))
 
 
 def first_cycle(profile: np.ndarray, min_lag: int, limit: float, rise: float) -> int | None:

@@ -170,3 +170,30 @@ def test_the_compiled_runs_equal_smoothing_then_runs():
         view = np.vstack([x, x])[:, ::-1][0]            # a strided view, as np.diagonal gives
         assert _smoothed_runs(view, 3, limit) == _runs(_smooth(view, 3) < limit)
     assert _smoothed_runs(np.array([1.0, 9.0]), 5, 4.0) == _runs(_smooth(np.array([1.0, 9.0]), 5) < 4.0)
+
+
+def _windowed_lag_profiles_numpy(angle, starts, window, max_lag):
+    """The numpy form the compiled profiles replace (running sums by np.cumsum)."""
+    starts = np.asarray(starts, dtype=np.intp)
+    out = np.empty((starts.size, max_lag + 1))
+    for lag in range(max_lag + 1):
+        sums = np.concatenate([[0.0], np.cumsum(np.diagonal(angle, lag))])
+        count = window - lag
+        out[:, lag] = (sums[starts + count] - sums[starts]) / count
+    return out
+
+
+def test_the_compiled_lag_profiles_equal_the_numpy_form_bit_for_bit(fixtures_dir):
+    from bmsdb.motifs import windowed_lag_profiles
+    from bmsdb.spectra import clip_states, equivalent_angle, similarity
+    rng = np.random.default_rng(3)
+    clip = bmsdb.read_clip(fixtures_dir / "07_01.amc")
+    s = clip_states(clip)
+    real = equivalent_angle(1.0 - similarity(s.a[::4], metric="paper", weights=s.weights), "paper")
+    for angle in (real, np.round(rng.uniform(0, 40, (90, 90)) / 0.01) * 0.01):
+        n = angle.shape[0]
+        for window in (15, 30, n):
+            starts = list(range(0, n - window + 1, 7)) or [0]
+            max_lag = int(window / 1.5)
+            assert np.array_equal(windowed_lag_profiles(angle, starts, window, max_lag),
+                                  _windowed_lag_profiles_numpy(angle, starts, window, max_lag))
