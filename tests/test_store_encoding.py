@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -69,8 +70,10 @@ def test_negative_zero_has_a_code_and_nan_is_refused():
 def test_a_bvh_whose_channels_print_minus_zero_is_coded_exactly():
     """Bandai-Namco files print whole channels as "-0.000000": the values keep
     their decimal coding (not float64) and come back bit for bit."""
-    from conftest import SHARED_CMU
-    path = SHARED_CMU.parent / "bvh" / "bandai" / "dataset-1_bow_normal_001.bvh"
+    from test_io_bvh import SHARED_BVH
+    path = SHARED_BVH / "bandai" / "dataset-1_bow_normal_001.bvh"
+    if not path.is_file():
+        pytest.skip(f"shared BVH file {path} is absent")
     values = bmsdb.read_clip(path).motion.values
     assert ((values == 0) & np.signbit(values)).sum() > 100
     encoded = encode_decimal(values)
