@@ -32,16 +32,19 @@ from bmsdb.index import pose  # noqa: E402
 PHASES: dict[str, float] = {}
 
 
-def timed(owner, name: str, phase: str) -> None:
-    """Wrap owner.name so its wall time adds up under ``phase``."""
+def timed(owner, name: str, phase: str, into: dict | None = None,
+          clock=time.perf_counter) -> None:
+    """Wrap owner.name so its time by ``clock`` (wall by default) adds up under
+    ``phase`` in ``into`` (PHASES by default)."""
     real = getattr(owner, name)
+    totals = PHASES if into is None else into
 
     def wrapper(*args, **kwargs):
-        started = time.perf_counter()
+        started = clock()
         try:
             return real(*args, **kwargs)
         finally:
-            PHASES[phase] = PHASES.get(phase, 0.0) + time.perf_counter() - started
+            totals[phase] = totals.get(phase, 0.0) + clock() - started
     setattr(owner, name, wrapper)
 
 

@@ -31,6 +31,7 @@ import bmsdb.poses as poses  # noqa: E402
 import bmsdb.spectra.stored as stored  # noqa: E402
 import bmsdb.store.hdf5 as hdf5  # noqa: E402
 import bmsdb.symmetry as symmetry  # noqa: E402
+from bench_ingest_phases import timed  # noqa: E402  (the same wrapper, on the CPU clock)
 
 CPU: collections.Counter = collections.Counter()
 STAGES = [(archive_module, "read_source", "read"),
@@ -46,18 +47,6 @@ STAGES = [(archive_module, "read_source", "read"),
           (hdf5, "write_clip_file", "HDF5 write")]
 
 
-def timed(owner, name: str, label: str) -> None:
-    real = getattr(owner, name)
-
-    def wrapper(*args, **kwargs):
-        started = time.process_time()
-        try:
-            return real(*args, **kwargs)
-        finally:
-            CPU[label] += time.process_time() - started
-    setattr(owner, name, wrapper)
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", required=True, help="a folder of motion files (BVH or AMC)")
@@ -69,7 +58,7 @@ def main() -> int:
     if not files:
         parser.error(f"no motion files in {args.data}")
     for owner, name, label in STAGES:
-        timed(owner, name, label)
+        timed(owner, name, label, into=CPU, clock=time.process_time)
     with tempfile.TemporaryDirectory(prefix="bmsdb-stages-") as tmp:
         def job(k: int, path: Path):
             return archive_module.IngestJob(

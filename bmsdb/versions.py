@@ -13,7 +13,7 @@ FORMAT_VERSIONS: dict[str, int] = {
     "bmsdb-archive": 1,        # archive.json
     "bmsdb-clip": 5,           # one HDF5 file per clip (2: any source format; 3: /spectra;
                                # 4: each group's attributes in one JSON header; 5: the
-                               # spectrum's arrays coded before gzip, its far lags in 0.1°)
+                               # spectrum's arrays coded before gzip, -0.0 given a code)
     "bmsdb-pose-index": 1,     # index/pose.json + pose.faiss + pose-states.npy
     "bmsdb-descriptors": 1,    # index/descriptors-*.json + .faiss
     "bmsdb-motion-graph": 2,   # bmsdb graph build's JSON (2: clips retargeted across rigs)

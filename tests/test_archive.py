@@ -357,3 +357,22 @@ def test_describe_reads_no_motion(filled, monkeypatch):
     monkeypatch.setattr(hdf5.ClipFile, "read_motion", lambda self: pytest.fail("motion read"))
     record = filled.describe(name)
     assert record["angle_unit"] in ("deg", "rad") and record["bones"]
+
+
+def test_describe_reads_a_clip_file_once_until_the_file_changes(tmp_path, monkeypatch):
+    """A server asks for the same record over and over: the file's headers are read
+    once, and again when the file is replaced (a derived entry added)."""
+    from bmsdb.store import hdf5
+    opened = []
+    real_init = hdf5.ClipFile.__init__
+    monkeypatch.setattr(hdf5.ClipFile, "__init__",
+                        lambda self, path: opened.append(path) or real_init(self, path))
+    with Archive.init(tmp_path / "a") as archive:
+        assert archive.ingest([FIXTURES / "09_06.amc"]).ok
+        opened.clear()
+        first = archive.describe("09_06")
+        assert archive.describe("09_06") == first and len(opened) == 1
+        archive.put_derived("09_06", "motifs", {"k": 1}, {"intervals": np.arange(4).reshape(2, 2)})
+        opened.clear()
+        again = archive.describe("09_06")
+        assert len(opened) == 1 and len(again["derived"]) == len(first["derived"]) + 1

@@ -172,13 +172,8 @@ def status(folder: Path, catalogue) -> dict:
                 "reason": "no index; run 'bmsdb index rebuild'"}
     # the metadata only: opening the index read its whole faiss file and states,
     # which a server's heap then kept (250 MB at 431,000 poses)
-    meta = PoseIndex.read_metadata(folder)
-    try:
-        entries = {int(c["clip_id"]): int(c["count"]) for c in meta["clips"]}
-        factory, checksum = str(meta["factory"]), str(meta.get("checksum", ""))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise StoreError(f"unreadable pose index metadata: {exc!r}",
-                         file=os.fspath(folder / "pose.json")) from None
+    meta, entries = PoseIndex.read_metadata(folder)
+    factory, checksum = meta["factory"], str(meta.get("checksum", ""))
     ids = {r.id for r in catalogue.list_clips()}
     stale_reason = None
     if set(entries) != ids:
@@ -186,7 +181,7 @@ def status(folder: Path, catalogue) -> dict:
     elif checksum != now:
         stale_reason = "clips changed since the index was built"
     return {"exists": True, "stale": stale_reason is not None, "reason": stale_reason,
-            "factory": factory, "ntotal": sum(entries.values()), "clips": len(entries),
+            "factory": factory, "ntotal": sum(e.count for e in entries.values()), "clips": len(entries),
             "folder": os.fspath(folder)}
 
 

@@ -287,9 +287,10 @@ class PoseIndex:
         return (Path(folder) / "pose.json").exists()
 
     @staticmethod
-    def read_metadata(folder) -> dict:
-        """``pose.json`` checked for format and version: the factory, joints and clip
-        table, without the faiss file or the states (what a status needs)."""
+    def read_metadata(folder) -> tuple[dict, dict[int, ClipEntry]]:
+        """``pose.json`` checked for format and version, and its clip table: (the
+        metadata, {clip id: ClipEntry}), without the faiss file or the states
+        (what a status needs)."""
         meta_path = Path(folder) / "pose.json"
         try:
             meta = json.loads(meta_path.read_text())
@@ -300,7 +301,12 @@ class PoseIndex:
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
             raise StoreError("not a bmsdb pose index", file=str(meta_path))
         check_version(FORMAT, meta.get("format_version"), str(meta_path))
-        return meta
+        try:
+            entries = {int(c["clip_id"]): ClipEntry(**c) for c in meta["clips"]}
+            meta["factory"] = str(meta["factory"])   # every reader needs it
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StoreError(f"unreadable pose index metadata: {exc!r}", file=str(meta_path)) from None
+        return meta, entries
 
     @classmethod
     def open(cls, folder, mapped: bool = False) -> "PoseIndex":
@@ -311,7 +317,7 @@ class PoseIndex:
         import faiss
         folder = Path(folder)
         meta_path = folder / "pose.json"
-        meta = cls.read_metadata(folder)
+        meta, entries = cls.read_metadata(folder)
         try:
             ivf = mapped and meta.get("factory", "Flat") != "Flat"
             index = faiss.read_index(str(folder / "pose.faiss"), faiss.IO_FLAG_MMAP if ivf else 0)
@@ -319,7 +325,6 @@ class PoseIndex:
         except (RuntimeError, OSError, ValueError) as exc:
             raise StoreError(f"unreadable pose index: {exc}", file=str(folder)) from None
         try:
-            entries = {int(c["clip_id"]): ClipEntry(**c) for c in meta["clips"]}
             out = cls(folder, meta["factory"], tuple(meta["joints"]), np.array(meta["twins"]),
                       index, states, entries, meta.get("checksum", ""))
         except (KeyError, TypeError, ValueError) as exc:

@@ -26,6 +26,8 @@ from .models import ArchiveInfo, Clip, MotifLabel, Segment, Skeleton, Subject
 
 #: Seconds a connection waits for another writer before giving up (SQLite).
 BUSY_TIMEOUT_S = 60
+#: SQLite connections kept open (cheap: a file handle and a page cache each).
+SQLITE_POOL = 24
 
 #: Conditions one listing takes (SQLite's expression depth is 1000).
 MAX_WHERE = 100
@@ -62,10 +64,6 @@ def make_engine(url: str) -> Engine:
         raise StoreError(f"no database driver for {parsed.drivername!r} ({exc}); for "
                          "PostgreSQL install bmsdb[postgres]") from None
     return engine
-
-
-#: SQLite connections kept open (cheap: a file handle and a page cache each).
-SQLITE_POOL = 24
 
 
 def _with_installed_driver(url):

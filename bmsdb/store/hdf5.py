@@ -51,7 +51,7 @@ attribute of its own, 48 in a clip, and JSON ones as JSON text)::
                                        coded {"predictor": "planar-symmetric"}: the
                                        upper band (P, P) of the symmetric matrix, coded
                                        as a band
-                                       
+
 Version 4 (kept as ``fixtures/archive-v4``) has the same groups with the
 spectrum's arrays as plain codes (no ``coding``; the same arrays, shapes and
 dtypes, so one name reads either after decoding) and the exceptions not gzipped.

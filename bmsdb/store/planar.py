@@ -29,8 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-#: The code of a band cell past the clip's end (as :mod:`bmsdb.spectra.stored`).
-NO_PAIR = np.uint16(65535)
+from ..spectra.stored import NO_PAIR   # the code of a band cell past the clip's end
 
 
 def zigzag(r: np.ndarray) -> np.ndarray:
