@@ -2,11 +2,15 @@
 diagonal's 3-frame centred moving average under a limit, exactly as
 ``bmsdb.motifs._runs(bmsdb.motifs._smooth(x, 3) < limit)`` finds them (the same
 sums in the same order, so the same bits: ``np.convolve`` adds a window's values
-left to right, and an edge averages the part of the window that exists)."""
+left to right, and an edge averages the part of the window that exists); and
+the path and palindrome detectors' walk over every candidate diagonal with it,
+each run's mean summed as numpy sums (``bmsdb._pairwise``)."""
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+from ._pairwise import numpy_sum
 
 
 @njit(cache=True, nogil=True)
@@ -59,3 +63,71 @@ def windowed_lag_profiles(angle, starts, window, max_lag):  # pragma: no cover -
         for k in range(starts.size):
             out[k, lag] = (sums[starts[k] + count] - sums[starts[k]]) / count
     return out
+
+
+@njit(cache=True, nogil=True)
+def _grown(table, means, used):  # pragma: no cover - compiled
+    if used < table.shape[0]:
+        return table, means
+    bigger = np.empty((2 * table.shape[0], 3), np.int64)
+    bigger[:used] = table[:used]
+    wider = np.empty(2 * table.shape[0])
+    wider[:used] = means[:used]
+    return bigger, wider
+
+
+@njit(cache=True, nogil=True)
+def diagonal_run_table(angle, lags, limit, min_len):  # pragma: no cover - compiled
+    """angle (N, N) float64, lags (L,) int64 -> ((R, 3) int64 of (lag, start,
+    end), (R,) float64 means): along each off-diagonal angle[i, i + lag], the
+    runs of at least min_len frames where its 3-frame moving average is under
+    limit, with the mean angle over each run as ``np.mean`` gives it."""
+    n = angle.shape[0]
+    values = np.empty(n)
+    table = np.empty((16, 3), np.int64)
+    means = np.empty(16)
+    used = 0
+    for lag in lags:
+        m = n - lag
+        for i in range(m):
+            values[i] = angle[i, i + lag]
+        runs = smoothed_runs(values[:m], limit)
+        for r in range(runs.shape[0]):
+            a, b = runs[r, 0], runs[r, 1]
+            if b - a >= min_len:
+                table, means = _grown(table, means, used)
+                table[used, 0], table[used, 1], table[used, 2] = lag, a, b
+                means[used] = numpy_sum(values, a, b - a) / (b - a)
+                used += 1
+    return table[:used], means[:used]
+
+
+@njit(cache=True, nogil=True)
+def anti_diagonal_run_table(angle, ks, limit, min_len, reach):  # pragma: no cover - compiled
+    """angle (N, N) float64, ks (K,) int64 -> ((R, 3) int64 of (k, i_lo, i_hi),
+    (R,) float64 means): along each anti-diagonal i + j = k, over its pairs with
+    i < j from the lowest i, the runs of at least min_len pairs where the 3-pair
+    moving average is under limit and whose inner end comes within 2·reach
+    frames of the identity axis, with each run's mean as ``np.mean`` gives it."""
+    n = angle.shape[0]
+    values = np.empty(n)
+    table = np.empty((16, 3), np.int64)
+    means = np.empty(16)
+    used = 0
+    for k in ks:
+        i0 = max(0, k - (n - 1))
+        count = (k + 1) // 2 - i0
+        if count < min_len:
+            continue
+        for s in range(count):
+            values[s] = angle[i0 + s, k - i0 - s]
+        runs = smoothed_runs(values[:count], limit)
+        for r in range(runs.shape[0]):
+            a, b = runs[r, 0], runs[r, 1]
+            gap = (k - (i0 + b - 1)) - (i0 + b - 1)
+            if b - a >= min_len and gap <= 2 * reach:
+                table, means = _grown(table, means, used)
+                table[used, 0], table[used, 1], table[used, 2] = k, i0 + a, i0 + b
+                means[used] = numpy_sum(values, a, b - a) / (b - a)
+                used += 1
+    return table[:used], means[:used]

@@ -18,7 +18,7 @@ from .io.formats import find_asf, format_for, format_named, read_source
 from .io.metadata import read_metadata_sheet
 from .kinematics import (forward_kinematics, has_joint_translations, joint_translations,
                          local_quaternions, mirror_channel_values, mirror_permutation,
-                         mirror_states, root_translation, states)
+                         mirror_states, root_translation, state_names, states)
 from .motion import Motion
 from .skeleton import Skeleton
 
@@ -104,11 +104,27 @@ class Clip:
         key = (joints if isinstance(joints, str) else tuple(joints), root)
         known = self.__dict__.setdefault("_states", {})
         if key not in known:
-            q, names = states(self.skeleton, self.quaternions, joints, root)
-            q = q.view()
+            names = state_names(self.skeleton, joints, root)
+            whole, whole_names = self._whole_states(root)
+            q = whole[:, [whole_names.index(n) for n in names]]
             q.flags.writeable = False
             known[key] = (q, names)
         return known[key]
+
+    def _whole_states(self, root: str):
+        """The states of every joint a set may name (the rotating ones and the
+        root role's), once per treatment of the root: a joint's state does not
+        depend on the set around it, so every set is a selection of these (a
+        root left out is a column not taken)."""
+        treated = "full" if root == "none" else root
+        known = self.__dict__.setdefault("_whole_states_by_root", {})
+        if root == "none" and known:
+            return next(iter(known.values()))
+        if treated not in known:
+            sk = self.skeleton
+            every = tuple(n for n in sk.names if n in sk.rotating or n == sk.roles.get("root"))
+            known[treated] = states(self.skeleton, self.quaternions, every, treated)
+        return known[treated]
 
     def mirrored_states(self, joints="paper", root: str = "heading-free"):
         """Ψ*(t), computed at rotation level (works for any skeleton)."""

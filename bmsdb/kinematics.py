@@ -291,7 +291,35 @@ def state_frames(skeleton: Skeleton) -> np.ndarray | None:
     ``M_j = A_twin(j)·S·A_jᵀ``, so states ``A_parentᵀ·L_j·A_j`` mirror by swapping
     twins and ``(w, x, y, z) → (w, x, −y, −z)``. The root role's frame is the rig's
     ``root_frame`` (left, up, forward), so heading removal sees the body's own
-    vertical. None when every frame is the identity (Acclaim)."""
+    vertical. None when every frame is the identity (Acclaim). Read-only, and
+    kept per rig (its reflections, twins and root frame): a frame costs an
+    eigendecomposition, and every clip of an archive's rig has the same ones."""
+    return _rig_frames(skeleton)[0]
+
+
+def _rig_frames(skeleton: Skeleton) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The state frames and their quaternions, (J, 3, 3) and (J, 4), or Nones."""
+    root = skeleton.index.get(skeleton.roles.get("root", skeleton.names[0]), 0)
+    key = (skeleton.reflections.tobytes(), skeleton.twins.tobytes(),
+           skeleton.root_frame.tobytes(), root)
+    if key not in _STATE_FRAMES:
+        if len(_STATE_FRAMES) >= 64:
+            _STATE_FRAMES.clear()
+        frames = _state_frames(skeleton)
+        quats = None if frames is None else matrix_to_quaternion(frames)
+        for a in (frames, quats):
+            if a is not None:
+                a.flags.writeable = False
+        _STATE_FRAMES[key] = (frames, quats)
+    return _STATE_FRAMES[key]
+
+
+#: rig (reflections, twins, root frame, root index) -> its state frames, quaternions
+_STATE_FRAMES: dict[tuple, tuple] = {}
+
+
+def _state_frames(skeleton: Skeleton) -> np.ndarray | None:
+    """:func:`state_frames`, computed."""
     m = skeleton.reflections
     if np.allclose(m, WORLD_SAGITTAL, atol=1e-12) and np.allclose(skeleton.root_frame, np.eye(3)):
         return None
@@ -320,6 +348,20 @@ def _frame_of_reflection(m: np.ndarray) -> np.ndarray:
     return a
 
 
+def state_names(skeleton: Skeleton, joints="paper", root: str = "heading-free"
+                ) -> tuple[str, ...]:
+    """The joints whose states :func:`states` gives for a joint set and root mode."""
+    if root not in ROOT_MODES:
+        raise ParameterError(f"unknown root mode {root!r}; choose one of {', '.join(ROOT_MODES)}")
+    names = skeleton.joint_set(joints)
+    if root == "none":
+        root_joint = skeleton.roles.get("root", skeleton.names[0])
+        names = tuple(n for n in names if n != root_joint)
+        if not names:
+            raise ParameterError("the joint set is only the root, and root mode is 'none'")
+    return names
+
+
 def states(skeleton: Skeleton, local_q: np.ndarray, joints="paper",
            root: str = "heading-free") -> tuple[np.ndarray, tuple[str, ...]]:
     """The state Ψ(t): quaternions of a joint set, on any rig.
@@ -328,25 +370,19 @@ def states(skeleton: Skeleton, local_q: np.ndarray, joints="paper",
     world rotation; every other joint's is relative to its parent; all are in
     :func:`state_frames`, where the mirror is the same rule on every rig.
     ``root``: ``heading-free`` drops the root's twist about the vertical axis,
-    ``full`` keeps it (the paper), ``none`` leaves the root out.
+    ``full`` keeps it (the paper), ``none`` leaves the root out. Each joint's
+    state is computed on its own, so a joint's is the same in any set.
     """
-    if root not in ROOT_MODES:
-        raise ParameterError(f"unknown root mode {root!r}; choose one of {', '.join(ROOT_MODES)}")
-    names = skeleton.joint_set(joints)
+    names = state_names(skeleton, joints, root)
     root_joint = skeleton.roles.get("root", skeleton.names[0])
-    if root == "none":
-        names = tuple(n for n in names if n != root_joint)
-        if not names:
-            raise ParameterError("the joint set is only the root, and root mode is 'none'")
     idx = [skeleton.index[n] for n in names]
     q = local_q[:, idx]
-    frames = state_frames(skeleton)
+    frames, a = _rig_frames(skeleton)
     r = names.index(root_joint) if root_joint in names else None
     if r is not None and skeleton.index[root_joint] != 0:
         q = q.copy()
-        q[:, r] = matrix_to_quaternion(global_rotations(skeleton, local_q)[:, idx[r]])
+        q[:, r] = matrix_to_quaternion(world_rotation(skeleton, local_q, idx[r]))
     if frames is not None:
-        a = matrix_to_quaternion(frames)
         left = np.empty((len(idx), 4))
         for i, k in enumerate(idx):  # the root role's is a world rotation: no parent frame
             left[i] = (1.0, 0.0, 0.0, 0.0) if i == r else quaternion_conjugate(a[skeleton.parents[k]])
@@ -355,6 +391,21 @@ def states(skeleton: Skeleton, local_q: np.ndarray, joints="paper",
         q = q.copy()
         q[:, r] = canonical_sign(remove_heading(q[:, r]))
     return q, names
+
+
+def world_rotation(skeleton: Skeleton, local_q: np.ndarray, k: int) -> np.ndarray:
+    """One joint's world rotation matrices, ``W_k = L_0·…·L_k`` along its chain
+    from the root: (N, J, 4) -> (N, 3, 3), the very values
+    :func:`global_rotations` gives it (the same products in the same order)."""
+    chain = []
+    while k >= 0:
+        chain.append(k)
+        k = int(skeleton.parents[k])
+    local = quaternion_to_matrix(local_q[:, chain[::-1]])
+    world = local[:, 0]
+    for i in range(1, local.shape[1]):
+        world = world @ local[:, i]
+    return world
 
 
 def mirror_permutation(skeleton: Skeleton, names) -> np.ndarray:

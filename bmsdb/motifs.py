@@ -181,6 +181,12 @@ def _smoothed_runs(x: np.ndarray, width: int, limit: float) -> list[tuple[int, i
     return [(int(a), int(b)) for a, b in smoothed_runs(np.asarray(x, np.float64), float(limit))]
 
 
+def _run_rows(table: np.ndarray, means: np.ndarray) -> list[tuple[int, int, int, float]]:
+    """The compiled walk's (R, 3) table and (R,) means as the detectors' rows."""
+    return [(int(x), int(a), int(b), float(mean))
+            for (x, a, b), mean in zip(table.tolist(), means.tolist())]
+
+
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """[start, end) of each run of True."""
     if mask.size == 0:
@@ -245,7 +251,13 @@ def diagonal_runs(angle: np.ndarray, limit_deg: float, min_len: int, min_lag: in
     found = []
     lags = np.arange(min_lag, n - min_len + 1)
     # most lags have nothing under the limit at all: those are told for all lags at once
-    for lag in lags[~(_diagonal_minima(angle, lags) >= limit_deg)].tolist():
+    candidates = lags[~(_diagonal_minima(angle, lags) >= limit_deg)]
+    if smooth == 3 and angle.dtype == np.float64:   # every default: the walk compiled,
+        from ._motif_kernel import diagonal_run_table    # the same runs and means
+        table, means = diagonal_run_table(angle, candidates.astype(np.int64),
+                                          float(limit_deg), int(min_len))
+        return _suppress_neighbours(_run_rows(table, means))
+    for lag in candidates.tolist():
         d = np.diagonal(angle, lag)
         for a, b in _smoothed_runs(d, smooth, limit_deg):
             if b - a >= min_len:
@@ -268,7 +280,13 @@ def anti_diagonal_runs(angle: np.ndarray, limit_deg: float, min_len: int, reach:
     # the run must reach the axis: the innermost samples must be low already (told
     # for every anti-diagonal at once; most have none)
     near = _near_axis_minima(angle, 2 * reach + smooth)
-    for k in ks[~(near[ks] >= limit_deg)].tolist():
+    candidates = ks[~(near[ks] >= limit_deg)]
+    if smooth == 3 and angle.dtype == np.float64:
+        from ._motif_kernel import anti_diagonal_run_table
+        table, means = anti_diagonal_run_table(angle, candidates.astype(np.int64),
+                                               float(limit_deg), int(min_len), int(reach))
+        return _suppress_neighbours(_run_rows(table, means))
+    for k in candidates.tolist():
         # anti-diagonal k: pairs (i, k - i); flipped column n-1-(k-i)
         i0 = max(0, k - (n - 1))
         count = (k + 1) // 2 - i0          # elements with i < k - i

@@ -89,26 +89,12 @@ def checkerboard(half: int) -> np.ndarray:
 
 
 def foote_novelty(sim: np.ndarray, half: int) -> np.ndarray:
-    """Novelty at every block of a similarity matrix (m, m) -> (m,); the kernel
-    is cut at the matrix's edges and rescaled so each side keeps its weight."""
-    m = sim.shape[0]
-    kernel = checkerboard(half)
-    sign = np.sign(kernel)
-    padded = np.full((m + 2 * half, m + 2 * half), np.nan)
-    padded[half:half + m, half:half + m] = sim
-    out = np.zeros(m)
-    for t in range(m):
-        block = padded[t:t + 2 * half, t:t + 2 * half]
-        inside = ~np.isnan(block)
-        plus, minus = inside & (sign > 0), inside & (sign < 0)
-        if not plus.any() or not minus.any():
-            continue
-        w = np.abs(kernel)
-        # mean similarity within the bouts minus the mean across them
-        within = (block[plus] * w[plus]).sum() / w[plus].sum()
-        across = (block[minus] * w[minus]).sum() / w[minus].sum()
-        out[t] = max(0.0, within - across)
-    return out
+    """Novelty at every block of a similarity matrix (m, m) -> (m,): the weighted
+    mean similarity within the two bouts minus that across them, the kernel cut
+    at the matrix's edges (each side keeps its weight: the means are over the
+    cells inside), or 0 where that is below 0 or a side has no cell."""
+    from ._novelty_kernel import foote_novelty as compiled
+    return compiled(np.ascontiguousarray(sim, dtype=np.float64), checkerboard(half))
 
 
 def novelty_curves(z_deg: np.ndarray, fps: float, params: SegmentParams | None = None

@@ -349,3 +349,37 @@ def test_document_of_an_amc_clip_is_centimetres_with_zxy_channels():
     assert np.linalg.norm(femur.offset) == pytest.approx(
         100 * np.linalg.norm(amc.skeleton.offsets[amc.skeleton.index["lfemur"]]))
     assert doc.frame_time == pytest.approx(1 / 120)
+
+
+STATE_FILES = [shared("bandai", "dataset-1_walk_normal_001"),
+               shared("iclone", "002_01"),
+               pytest.param(FIXTURES / "07_01.amc", id="cmu/07_01")]
+
+
+@pytest.mark.parametrize("path", STATE_FILES)
+def test_a_clips_states_of_any_set_are_those_computed_for_that_set_alone(path):
+    """Clip.states selects every joint set from the states of all joints (a
+    joint's state does not depend on the set around it): the same bits as
+    kinematics.states computing the set by itself, for every root treatment; and
+    the root role's world rotation along its chain alone is global_rotations'."""
+    from bmsdb.kinematics import states, world_rotation
+    clip = bmsdb.read_clip(path)
+    sk = clip.skeleton
+    root = sk.index[sk.roles.get("root", sk.names[0])]
+    assert world_rotation(sk, clip.quaternions, root).tobytes() == \
+        global_rotations(sk, clip.quaternions)[:, root].tobytes()
+    for joints in ("paper", "all", tuple(reversed(sk.rotating[:7]))):
+        for mode in ("heading-free", "none", "full"):
+            q, names = clip.states(joints, mode)
+            expected, expected_names = states(sk, clip.quaternions, joints, mode)
+            assert names == expected_names and q.tobytes() == expected.tobytes(), (joints, mode)
+            assert not q.flags.writeable
+
+
+def test_state_frames_are_kept_per_rig_read_only_and_equal_to_new_ones():
+    from bmsdb import kinematics
+    clip = bmsdb.read_clip(FIXTURE)
+    kept = kinematics.state_frames(clip.skeleton)
+    assert kept is kinematics.state_frames(bmsdb.read_clip(FIXTURE).skeleton)  # another copy
+    assert not kept.flags.writeable
+    assert np.array_equal(kept, kinematics._state_frames(clip.skeleton))

@@ -14,7 +14,8 @@ PACKAGE = ROOT / "bmsdb"
 #: Low to high. A module may import its own layer and lower ones only.
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("base", ("bmsdb.errors", "bmsdb.plain", "bmsdb.versions", "bmsdb.rotations", "bmsdb._phrase_kernel",
-              "bmsdb._quat_kernel", "bmsdb._pose_kernel", "bmsdb._motif_kernel")),
+              "bmsdb._quat_kernel", "bmsdb._pose_kernel", "bmsdb._motif_kernel",
+              "bmsdb._pairwise", "bmsdb._novelty_kernel")),
     ("model", ("bmsdb.skeleton", "bmsdb.motion", "bmsdb.rig")),
     ("kinematics", ("bmsdb.kinematics",)),
     ("sources", ("bmsdb.io",)),

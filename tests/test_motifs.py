@@ -197,3 +197,60 @@ def test_the_compiled_lag_profiles_equal_the_numpy_form_bit_for_bit(fixtures_dir
             max_lag = int(window / 1.5)
             assert np.array_equal(windowed_lag_profiles(angle, starts, window, max_lag),
                                   _windowed_lag_profiles_numpy(angle, starts, window, max_lag))
+
+
+def _diagonal_runs_numpy(angle, limit, min_len, lags):
+    """The per-diagonal numpy walk the compiled path walk replaced (before neighbour
+    suppression): np.diagonal, 3-frame moving average, runs, np.mean."""
+    from bmsdb.motifs import _runs, _smooth
+    found = []
+    for lag in lags:
+        d = np.diagonal(angle, lag)
+        for a, b in _runs(_smooth(d, 3) < limit):
+            if b - a >= min_len:
+                found.append((lag, a, b, float(d[a:b].mean())))
+    return found
+
+
+def _anti_diagonal_runs_numpy(angle, limit, min_len, reach, ks):
+    from bmsdb.motifs import _runs, _smooth
+    n = angle.shape[0]
+    found = []
+    for k in ks:
+        i0 = max(0, k - (n - 1))
+        count = (k + 1) // 2 - i0
+        if count < min_len:
+            continue
+        d = np.diagonal(angle[:, ::-1], (n - 1) - k)[:count]
+        for a, b in _runs(_smooth(d, 3) < limit):
+            gap = (k - (i0 + b - 1)) - (i0 + b - 1)
+            if b - a >= min_len and gap <= 2 * reach:
+                found.append((k, i0 + a, i0 + b, float(d[a:b].mean())))
+    return found
+
+
+def test_the_compiled_diagonal_walks_give_the_numpy_runs_and_means_bit_for_bit(fixtures_dir):
+    """Every off- and anti-diagonal of a real Z and Z* and of quantised random
+    matrices with values at the limit: the same runs, the same mean bits."""
+    from bmsdb._motif_kernel import anti_diagonal_run_table, diagonal_run_table
+    from bmsdb.motifs import _run_rows
+    from bmsdb.spectra import anti_similarity, clip_states, equivalent_angle, similarity
+    rng = np.random.default_rng(8)
+    s = clip_states(bmsdb.read_clip(fixtures_dir / "07_01.amc"))
+    real = equivalent_angle(1.0 - similarity(s.a[::4], metric="paper", weights=s.weights), "paper")
+    mirrored = equivalent_angle(1.0 - anti_similarity(s.a[::4], twins=s.twins, metric="paper",
+                                                      weights=s.weights), "paper")
+    randoms = [np.round(rng.uniform(0, 12, (n, n)) / 0.01) * 0.01 for n in (1, 2, 9, 140)]
+    rows = {"path": 0, "palindrome": 0}
+    for angle in (real, mirrored, *randoms):
+        n = angle.shape[0]
+        for limit, min_len, reach in ((6.0, 4, 3), (12.0, 1, 0), (3.0, 15, 10)):
+            lags = np.arange(0, n, dtype=np.int64)
+            ks = np.arange(0, 2 * n - 1, dtype=np.int64)
+            got = _run_rows(*diagonal_run_table(angle, lags, limit, min_len))
+            assert got == _diagonal_runs_numpy(angle, limit, min_len, lags.tolist())
+            rows["path"] += len(got)
+            got = _run_rows(*anti_diagonal_run_table(angle, ks, limit, min_len, reach))
+            assert got == _anti_diagonal_runs_numpy(angle, limit, min_len, reach, ks.tolist())
+            rows["palindrome"] += len(got)
+    assert min(rows.values()) > 50, rows      # the comparison saw many runs of each kind
