@@ -9,6 +9,9 @@ import numpy as np
 def to_plain(value, nan_as_none: bool = False):
     """dicts (keys as text), lists, numbers and text only; with ``nan_as_none``
     non-finite floats become None (JSON has no NaN)."""
+    kind = type(value)
+    if kind is str or kind is int or kind is bool or value is None:
+        return value         # most of a header: its checks below cost a clip 1 ms
     if isinstance(value, dict):
         return {str(k): to_plain(v, nan_as_none) for k, v in value.items()}
     if isinstance(value, (list, tuple)):

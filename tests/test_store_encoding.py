@@ -81,3 +81,46 @@ def test_a_bvh_whose_channels_print_minus_zero_is_coded_exactly():
     kept = encoded.exception_value
     assert not ((kept == 0) & np.signbit(kept)).any()   # none of them an exception
     assert same_bits(roundtrip(values), values)
+
+
+def _same_coding(a, b) -> bool:
+    if a is None or b is None:
+        return a is b
+    return all(x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes()
+               for x, y in zip((a.mantissa, a.exponent, a.exception_index, a.exception_value),
+                               (b.mantissa, b.exponent, b.exception_index, b.exception_value)))
+
+
+def test_the_compiled_search_codes_real_values_as_the_numpy_form_did(fixtures_dir):
+    """Every value of real AMC and BVH clips (both shared rigs, Bandai's −0.0
+    channels): the same mantissas, exponents and exceptions as the numpy search."""
+    from test_io_bvh import SHARED_BVH
+    import naive_decimal
+    paths = [fixtures_dir / f"{name}.amc" for name in ("05_11", "07_01", "09_06")]
+    paths += [fixtures_dir.parent / "bvh" / "002_01.bvh"]
+    paths += sorted((SHARED_BVH / "bandai").glob("*.bvh"))[:3] + sorted((SHARED_BVH / "iclone").glob("*.bvh"))[:2]
+    for path in paths:
+        values = bmsdb.read_clip(path).motion.values
+        assert _same_coding(encode_decimal(values), naive_decimal.encode_decimal(values)), path
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.one_of(st.floats(allow_nan=False, allow_infinity=False),
+                          st.tuples(st.integers(-10 ** 15, 10 ** 15), st.integers(-40, 30)).map(
+                              lambda p: float(f"{p[0]}e{p[1]}")),
+                          st.sampled_from([0.0, -0.0, 1e-300, 5e-324, 1e300, 0.1, -999999.5])),
+                min_size=0, max_size=80))
+def test_the_compiled_search_codes_any_values_as_the_numpy_form_did(values):
+    """Short decimals, any doubles (most of them exceptions), the extremes: value
+    by value the same code, or the same exception."""
+    import naive_decimal
+    from bmsdb._decimal_kernel import decimal_codes
+    from bmsdb.store.encoding import _POW10, MAX_DIGITS, NEGATIVE_ZERO
+    flat = np.array(values, dtype=np.float64)
+    magnitude = np.zeros(flat.shape, np.int64)
+    nonzero = flat != 0
+    magnitude[nonzero] = np.floor(np.log10(np.abs(flat[nonzero]))).astype(np.int64)
+    got = decimal_codes(flat, magnitude, _POW10, MAX_DIGITS, int(NEGATIVE_ZERO))
+    for a, b in zip(got, naive_decimal.search(flat)):
+        assert a.tobytes() == b.astype(np.int64).tobytes()
+    assert _same_coding(encode_decimal(flat), naive_decimal.encode_decimal(flat))
