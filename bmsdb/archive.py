@@ -526,6 +526,7 @@ class Archive:
         temporary names, to be committed again."""
         from .store.folder import fsync_dir
         published: list[tuple[Path, str]] = []
+        rows: list[dict] = []
         added: list[dict] = []
         analysed: list[tuple[int, dict]] = []
         try:
@@ -546,17 +547,19 @@ class Archive:
                     target = self.folder.path_of(relpath)
                     os.replace(job.temp_path, target)
                     published.append((target, job.temp_path))
-                    row = self.catalogue.add_clip(
-                        s, name=job.name, content_sha256=result["content_sha256"],
-                        payload_sha256=result["payload_sha256"], fps=result["fps"],
-                        frames=result["frames"], source=job.source, h5_path=relpath,
-                        metadata=job.metadata, skeleton=skeleton, format=result["format"])
-                    analysed.append((row.id, result))
-                    added.append({"clip": job.name, "id": row.id, "file": job.path,
-                                  "frames": row.frames, "fps": row.fps,
+                    rows.append(dict(
+                        name=job.name, content_sha256=result["content_sha256"],
+                        payload_sha256=result["payload_sha256"], fps=float(result["fps"]),
+                        frames=int(result["frames"]), source=job.source, h5_path=relpath,
+                        metadata=job.metadata, skeleton=skeleton, format=result["format"]))
+                ids = self.catalogue.add_clips(s, rows)
+                for (job, result), row, clip_id in zip(batch, rows, ids):
+                    analysed.append((clip_id, result))
+                    added.append({"clip": job.name, "id": clip_id, "file": job.path,
+                                  "frames": row["frames"], "fps": row["fps"],
                                   "motifs": len(result["motifs"].findings)})
-                    self._to_index[row.id] = (job.name, row.fps, row.frames,
-                                              result["index_states"])
+                    self._to_index[clip_id] = (job.name, row["fps"], row["frames"],
+                                               result["index_states"])
                 # the motif and symmetry rows in the same transaction, a statement each
                 store_new_motifs(s, [(i, r["motifs"]) for i, r in analysed])
                 store_new_symmetry(s, [(i, r.get("symmetry")) for i, r in analysed])

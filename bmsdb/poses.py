@@ -86,17 +86,21 @@ def _rest_direction(slot: str) -> np.ndarray:
     return d * np.array([-1.0, 1, 1]) if slot.startswith("right_") else d
 
 
-def _swing(c: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Shortest rotations taking unit c (3,) to unit d (N, 3): (N, 4). Opposite
-    directions turn about an axis perpendicular to c, chosen in the sagittal
-    plane where possible so the mirror keeps it."""
-    w = 1.0 + d @ c
-    v = np.cross(np.broadcast_to(c, d.shape), d)
-    q = np.concatenate([w[:, None], v], axis=1)
+def _swings(c: np.ndarray, d: np.ndarray, dots: np.ndarray) -> np.ndarray:
+    """Shortest rotations taking unit c (S, 3) to unit d (N, S, 3), given the dot
+    products d·c (N, S): (N, S, 4). Opposite directions turn about an axis
+    perpendicular to c, chosen in the sagittal plane where possible so the
+    mirror keeps it. (The cross product written out is what np.cross computes.)"""
+    w = 1.0 + dots
+    q = np.empty(d.shape[:-1] + (4,))
+    q[..., 0] = w
+    q[..., 1] = c[:, 1] * d[..., 2] - c[:, 2] * d[..., 1]
+    q[..., 2] = c[:, 2] * d[..., 0] - c[:, 0] * d[..., 2]
+    q[..., 3] = c[:, 0] * d[..., 1] - c[:, 1] * d[..., 0]
     flat = w < 1e-9
-    if np.any(flat):
-        q[flat] = np.concatenate([[0.0], _half_turn_axis(c)])
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
+    for s in np.flatnonzero(flat.any(axis=0)):
+        q[flat[:, s], s] = np.concatenate([[0.0], _half_turn_axis(c[s])])
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
 def _half_turn_axis(c: np.ndarray) -> np.ndarray:
@@ -143,10 +147,12 @@ def direction_states(clip) -> np.ndarray:
     if have("left_shoulder", "right_shoulder", "neck"):
         chest = body_frame(at("left_shoulder") - at("right_shoulder"), at("neck") - at("chest"))
         out[:, 1] = canonical_sign(matrix_to_quaternion(to_body @ chest))
-    for k, (slot, a, b) in enumerate(_SEGMENTS, start=2):
-        if have(a, b):
-            d = unit(np.einsum("nij,nj->ni", to_body, at(b) - at(a)))
-            out[:, k] = canonical_sign(_swing(_rest_direction(slot), d))
+    present = [(k, slot, a, b) for k, (slot, a, b) in enumerate(_SEGMENTS, start=2) if have(a, b)]
+    if present:     # every segment's swing at once (one at a time was 3 ms a clip)
+        rest = np.array([_rest_direction(slot) for _, slot, _, _ in present])
+        ds = [unit(np.einsum("nij,nj->ni", to_body, at(b) - at(a))) for _, _, a, b in present]
+        dots = np.stack([d @ c for d, c in zip(ds, rest)], axis=1)
+        out[:, [k for k, _, _, _ in present]] = canonical_sign(_swings(rest, np.stack(ds, axis=1), dots))
     return out
 
 
@@ -169,7 +175,7 @@ def _local_plan():
             parent.append(POSE_SLOTS.index(up if up in ("pelvis", "chest") else side + up))
             r = _rest_direction(side + kind)
             rest.append(r)
-            flat.append(_half_turn_axis(r))   # as _swing
+            flat.append(_half_turn_axis(r))   # as _swings
     level = np.array([POSE_SLOTS.index("pelvis"), POSE_SLOTS.index("chest")], np.intp)
     return (level, np.array(order, np.intp), np.array(parent, np.intp),
             np.array(rest, np.float64), np.array(flat, np.float64))

@@ -251,7 +251,7 @@ def heel_strikes(ankle: np.ndarray, fps: float) -> np.ndarray:
     after at least 0.1 s off the ground."""
     h = ankle[:, 1]
     speed = np.linalg.norm(np.gradient(ankle[:, [0, 2]], axis=0), axis=1) * fps
-    low, high = np.percentile(h, 2), np.percentile(h, 98)
+    low, high = np.percentile(h, [2, 98])
     fast = np.percentile(speed, 95)
     down = (h - low < 0.3 * max(high - low, 1e-6)) & (speed < 0.3 * max(fast, 1e-6))
     edges = np.flatnonzero(np.diff(np.concatenate([[0], down.astype(np.int8), [0]])))
@@ -307,9 +307,12 @@ def cycle_curve(signal: np.ndarray, starts, stride: float,
     """The mean of a signal over strides starting at ``starts`` (frames, float),
     each resampled to ``points`` samples over one stride. (N,) -> (points,)."""
     grid = np.linspace(0.0, 1.0, points) * stride
-    cycles = [np.interp(s + grid, np.arange(signal.size), signal)
-              for s in starts if s >= 0 and s + stride <= signal.size - 1]
-    return np.mean(cycles, axis=0) if cycles else None
+    kept = [s + grid for s in starts if s >= 0 and s + stride <= signal.size - 1]
+    if not kept:
+        return None
+    # every stride resampled in one call (interpolation is point by point)
+    cycles = np.interp(np.concatenate(kept), np.arange(signal.size), signal)
+    return np.mean(cycles.reshape(len(kept), points), axis=0)
 
 
 # ---- the analysis of a clip -------------------------------------------------------------
@@ -579,9 +582,11 @@ def _classic(clip, fps: float, step: int, stride: float, band: float):
     centres = {r: centres_all[:, sk.index[j]] for r, j in sk.roles.items()}
     angles = joint_angles(centres)
     rom = {}
-    for name, sides in angles.items():
-        lo_l, hi_l = np.percentile(sides["left"], [1, 99])
-        lo_r, hi_r = np.percentile(sides["right"], [1, 99])
+    # every angle's percentiles in one call: a column's are those of the angle alone
+    ranges = np.percentile(np.stack([sides[s] for sides in angles.values()
+                                     for s in ("left", "right")], axis=1), [1, 99], axis=0)
+    for k, name in enumerate(angles):
+        (lo_l, lo_r), (hi_l, hi_r) = ranges[:, 2 * k:2 * k + 2]
         rom[name] = {"left_deg": _round(hi_l - lo_l, 2), "right_deg": _round(hi_r - lo_r, 2),
                      "si": _round(robinson_index(hi_l - lo_l, hi_r - lo_r), 2)}
     strikes = {side: (heel_strikes(centres[f"{side}_ankle"], fps)

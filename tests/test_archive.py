@@ -220,25 +220,25 @@ def test_a_batch_whose_commit_fails_commits_its_other_clips_one_by_one(
     report = IngestReport(files=3)
     jobs = archive._plan(copies, None, {}, {}, report)
     batch = [(job, prepare_clip_file(job)) for job in jobs]
-    real_add = type(archive.catalogue).add_clip
+    real_add = type(archive.catalogue).add_clips
     tried = []
 
-    def refuses_the_second(self, session, **row):
-        tried.append(row["name"])
-        if row["name"] == copies[1].stem:
-            raise StoreError("refused for the test", clip=row["name"])
-        return real_add(self, session, **row)
+    def refuses_the_second(self, session, rows):
+        tried.append([row["name"] for row in rows])
+        if copies[1].stem in tried[-1]:
+            raise StoreError("refused for the test", clip=copies[1].stem)
+        return real_add(self, session, rows)
 
-    monkeypatch.setattr(type(archive.catalogue), "add_clip", refuses_the_second)
+    monkeypatch.setattr(type(archive.catalogue), "add_clips", refuses_the_second)
     archive._commit_each(batch, report)
     names = [p.stem for p in copies]
-    assert tried == names[:2] + names      # the batch, then each clip alone
+    assert tried == [names] + [[n] for n in names]     # the batch, then each clip alone
     assert [c["clip"] for c in report.ingested] == [names[0], names[2]]
     assert [f["clip"] for f in report.failed] == [names[1]]
     assert sorted(r["name"] for r in archive.list_clips()) == [names[0], names[2]]
     assert not list(archive.folder.temp_dir.iterdir())   # no file of the batch left aside
     assert not (archive.root / archive.folder.clip_relpath(names[1])).exists()
-    monkeypatch.setattr(type(archive.catalogue), "add_clip", real_add)
+    monkeypatch.setattr(type(archive.catalogue), "add_clips", real_add)
     archive._update_index(report)
     assert archive.check().ok
 
@@ -246,19 +246,19 @@ def test_a_batch_whose_commit_fails_commits_its_other_clips_one_by_one(
 def test_crash_between_publishing_and_committing_leaves_an_adoptable_file(
         archive, tmp_path, monkeypatch):
     copies = distinct_copies("09_06", tmp_path / "copies", 4)
-    real_add = type(archive.catalogue).add_clip
+    real_add = type(archive.catalogue).add_clips
     calls = []
 
-    def dies_on_third(self, session, **row):
-        calls.append(row["name"])
+    def dies_on_third(self, session, rows):     # one worker: a clip a commit
+        calls.extend(row["name"] for row in rows)
         if len(calls) == 3:
             raise KeyboardInterrupt  # the process dies here: file published, no commit
-        return real_add(self, session, **row)
+        return real_add(self, session, rows)
 
-    monkeypatch.setattr(type(archive.catalogue), "add_clip", dies_on_third)
+    monkeypatch.setattr(type(archive.catalogue), "add_clips", dies_on_third)
     with pytest.raises(KeyboardInterrupt):
         archive.ingest(copies)
-    monkeypatch.setattr(type(archive.catalogue), "add_clip", real_add)
+    monkeypatch.setattr(type(archive.catalogue), "add_clips", real_add)
     assert len(archive.list_clips()) == 2
     report = archive.check()
     assert {p.kind for p in report.problems} >= {"orphan-file"}

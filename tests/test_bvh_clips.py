@@ -383,3 +383,37 @@ def test_state_frames_are_kept_per_rig_read_only_and_equal_to_new_ones():
     assert kept is kinematics.state_frames(bmsdb.read_clip(FIXTURE).skeleton)  # another copy
     assert not kept.flags.writeable
     assert np.array_equal(kept, kinematics._state_frames(clip.skeleton))
+
+
+def _swing_one_by_one(c, d):
+    """A segment's swing as direction_states computed it one segment at a time."""
+    from bmsdb.poses import _half_turn_axis
+    w = 1.0 + d @ c
+    v = np.cross(np.broadcast_to(c, d.shape), d)
+    q = np.concatenate([w[:, None], v], axis=1)
+    flat = w < 1e-9
+    if np.any(flat):
+        q[flat] = np.concatenate([[0.0], _half_turn_axis(c)])
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("path", STATE_FILES)
+def test_every_segments_swing_at_once_is_each_one_by_one(path):
+    """The pose states' segment swings computed together are, bit for bit, those
+    computed one segment at a time with np.cross (a mirrored clip too, and a
+    direction opposite its rest one, which turns about the half-turn axis)."""
+    from bmsdb.poses import _rest_direction, _swings
+    from bmsdb.kinematics import forward_kinematics
+    clip = bmsdb.read_clip(path)
+    for c in (clip, clip.mirrored()):
+        centres = joint_centres(c.skeleton, forward_kinematics(c.skeleton, c.quaternions, c.translation))
+        slots = [s for s in POSE_SLOTS[2:]]
+        rest = np.array([_rest_direction(s) for s in slots])
+        rng = np.random.default_rng(1)
+        d = centres[:, rng.integers(0, centres.shape[1], len(slots))] - centres[:, :1]
+        d /= np.linalg.norm(d, axis=-1, keepdims=True) + 1e-300
+        d[3, 0] = -rest[0]                                  # a half turn
+        ds = [np.ascontiguousarray(d[:, s]) for s in range(len(slots))]
+        together = _swings(rest, d, np.stack([x @ r for x, r in zip(ds, rest)], axis=1))
+        for s, (x, r) in enumerate(zip(ds, rest)):
+            assert together[:, s].tobytes() == np.ascontiguousarray(_swing_one_by_one(r, x)).tobytes()

@@ -16,7 +16,8 @@ from datetime import datetime, timezone
 from typing import Iterator
 from urllib.parse import quote
 
-from sqlalchemy import create_engine, event, exists, false, func, or_, select, true as true_
+from sqlalchemy import (create_engine, event, exists, false, func, insert, or_, select,
+                        true as true_)
 from sqlalchemy.engine import Engine, make_url
 from sqlalchemy.exc import ArgumentError, NoSuchModuleError, OperationalError, SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
@@ -227,17 +228,36 @@ class Catalogue:
     def add_clip(self, session: Session, *, name: str, content_sha256: str,
                  payload_sha256: str, fps: float, frames: int, source: str | None,
                  h5_path: str, metadata: dict, skeleton: Skeleton,
-                 format: str = "amc") -> Clip:
-        """Add a clip row (and its subject, when new); the caller commits."""
-        subject = self.subject_for(session, *subject_of(name, metadata))
-        row = Clip(name=name, content_sha256=content_sha256, payload_sha256=payload_sha256,
-                   fps=float(fps), frames=int(frames), duration=frames / fps,
-                   source_path=source, h5_path=h5_path, subject=subject,
-                   skeleton_id=skeleton.id, extra=dict(metadata),
-                   ingested_at=datetime.now(timezone.utc), format=format)
-        session.add(row)
-        session.flush()
-        return row
+                 format: str = "amc") -> int:
+        """Add a clip row (and its subject, when new); its id. The caller commits."""
+        return self.add_clips(session, [dict(
+            name=name, content_sha256=content_sha256, payload_sha256=payload_sha256, fps=fps,
+            frames=frames, source=source, h5_path=h5_path, metadata=metadata,
+            skeleton=skeleton, format=format)])[0]
+
+    def add_clips(self, session: Session, clips: list[dict]) -> list[int]:
+        """Add clip rows, each given as :meth:`add_clip`'s arguments, in one
+        statement (an ORM object and flush a clip was most of an ingest's commit
+        time); their ids in order. Subjects new to the catalogue are added."""
+        subjects: dict = {}
+        rows = []
+        now = datetime.now(timezone.utc)
+        for c in clips:
+            key = subject_of(c["name"], c["metadata"])
+            if key[0] not in subjects:
+                subjects[key[0]] = self.subject_for(session, *key)
+            subject = subjects[key[0]]
+            rows.append({"name": c["name"], "content_sha256": c["content_sha256"],
+                         "payload_sha256": c["payload_sha256"], "fps": float(c["fps"]),
+                         "frames": int(c["frames"]), "duration": c["frames"] / c["fps"],
+                         "source_path": c["source"], "h5_path": c["h5_path"],
+                         "subject_id": None if subject is None else subject.id,
+                         "skeleton_id": c["skeleton"].id, "extra": dict(c["metadata"]),
+                         "ingested_at": now, "format": c.get("format", "amc")})
+        if not rows:
+            return []
+        return list(session.scalars(insert(Clip).returning(Clip.id, sort_by_parameter_order=True),
+                                    rows))
 
     # ---- listing -------------------------------------------------------------------
     def list_clips(self, where: list[tuple[str, str]] | None = None) -> list[Clip]:
