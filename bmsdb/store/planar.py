@@ -45,12 +45,6 @@ def unzigzag(z: np.ndarray) -> np.ndarray:
     return (z >> np.uint16(1)) ^ sign
 
 
-def _fill_past_end(b: np.ndarray, value) -> None:
-    m, w = b.shape
-    for i in range(max(0, m - w + 1), m):
-        b[i, m - i:] = value
-
-
 def past_end(shape) -> np.ndarray:
     """True where a band cell (i, k) of an (M, W) band lies past the last row."""
     m, w = shape
@@ -82,20 +76,14 @@ def encode_band(codes: np.ndarray, far_from: int | None = None, far_factor: int 
 
 def decode_band(residuals: np.ndarray, far_from: int | None = None, far_factor: int = 1
                 ) -> np.ndarray:
-    """The inverse of :func:`encode_band`: (M, W) uint16 codes, NO_PAIR past the end.
-    One pass of W-wide vector sums per row, then one cumulative sum along the rows."""
-    r = unzigzag(residuals)
-    m, w = r.shape
-    d = np.empty_like(r)
-    above = np.zeros(w + 1, np.uint16)           # d of the row above, shifted by one lag
-    for i in range(m):
-        np.add(r[i], above[1:], out=d[i])
-        above[:w] = d[i]
-    b = np.cumsum(d, axis=1, dtype=np.uint16)
-    if far_factor != 1:
-        b[:, far_from:] *= np.uint16(far_factor)
-    _fill_past_end(b, NO_PAIR)
-    return b
+    """The inverse of :func:`encode_band`: (M, W) uint16 codes, NO_PAIR past the end
+    (compiled: :mod:`bmsdb._planar_kernel`)."""
+    from .._planar_kernel import decode_band as compiled
+    r = np.ascontiguousarray(residuals, dtype=np.uint16)
+    if r.ndim != 2:
+        raise ValueError("a band is two-dimensional")
+    start = r.shape[1] if far_from is None or far_factor == 1 else int(far_from)
+    return compiled(r, start, int(far_factor), int(NO_PAIR))
 
 
 def upper_band(matrix: np.ndarray) -> np.ndarray:
