@@ -184,6 +184,39 @@ def test_the_split_does_not_change_the_matches(planted_states):
         np.testing.assert_array_equal(getattr(parts, f), getattr(whole, f))
 
 
+def _lexsorted(table):
+    """The canonical order the plain way: six keys, most significant last."""
+    return table.take(np.lexsort((table.relation, table.place_row, table.place_clip,
+                                  np.round(table.distance, 12), table.window_row, table.query_clip)))
+
+
+@pytest.mark.parametrize("big_ids", [False, True])
+def test_the_canonical_order_equals_a_plain_six_key_sort(big_ids):
+    """Packed keys (or, with clip ids too big to pack, the six keys), the check that
+    skips sorting a table in order, and concat's joining of sorted pieces without a
+    sort all give the plain lexsort's order."""
+    rng = np.random.default_rng(5 + big_ids)
+    n = 5000
+    clips = rng.integers(1, 6, n) + ((1 << 40) if big_ids else 0)
+    distance = np.round(rng.random(n) * 0.05, 3)         # many ties, broken by place
+    table = MatchTable(clips, rng.integers(0, 40, n), rng.integers(1, 6, n), rng.integers(0, 1 << 31, n),
+                       rng.integers(1, 9, n), rng.integers(0, 4, n), rng.random(n) + 0.5, distance)
+    assert len(table._order_keys()) == (6 if big_ids else 3)     # packed where they fit
+    want = _lexsorted(table)
+    got = table.sorted()
+    assert not table.is_sorted() and got.is_sorted() and got.sorted() is got
+
+    def same(a, b):
+        return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in MatchTable.FIELDS)
+    assert same(got, want)
+    by_clip = [want.take(np.flatnonzero(want.query_clip == c)) for c in np.unique(clips)]
+    assert same(MatchTable.concat(by_clip[::-1]), want)       # pieces of distinct query clips
+    halves = [table.take(np.arange(0, n, 2)), table.take(np.arange(1, n, 2))]
+    assert same(MatchTable.concat(halves), want)               # interleaving pieces: sorted
+    swapped = want.take(np.r_[1, 0, np.arange(2, n)])
+    assert not swapped.is_sorted() and same(swapped.sorted(), want)
+
+
 def test_two_dask_workers_give_what_one_gives(planted_states):
     pytest.importorskip("dask.distributed")
     rp = DiscoveryParams().recurrence()
