@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass
+from itertools import islice
 
 import numpy as np
 
@@ -30,8 +31,12 @@ from .recurrence import (RELATION_NAMES, RecurrenceParams, pair_matches, pruning
 from .spectra.metrics import equivalent_angle
 from .store import family_rows, match_file
 
-#: blocks per worker: enough that a slow block does not leave the others idle
-BLOCKS_PER_WORKER = 4
+#: on Dask, each block is about this share of the work not yet handed out, per
+#: worker (guided self-scheduling: blocks shrink as the work runs out, so the last
+#: ones are small and no worker waits long on another at the end) ...
+GUIDED_SHARE = 0.5
+#: ... and no smaller than this share of the whole, per worker
+SMALLEST_BLOCK = 1 / 64
 
 #: the rate windows are matched at by default (Hz): a ninth of the window pairs of
 #: 30 Hz, paths a third as long and 6 tempos instead of 15 for 0.8-1.25; members'
@@ -129,9 +134,12 @@ def _one_blas_thread():
     return threadpool_limits(limits=1, user_api="blas")
 
 
-def _summarise(states, twins, params, basis):
+def _summarise_chunk(states: dict, twins, params, basis) -> dict:
+    """The summaries of a chunk of clips ({clip id: states} -> {clip id: summary}):
+    one Dask task for many clips, as one task per clip cost more in scheduling
+    than the summaries (674 clips: 9.5 s of wall on 2 workers for 8.6 CPU-s)."""
     with _one_blas_thread():
-        return summarise_clip(states, twins, params, basis)
+        return {c: summarise_clip(s, twins, params, basis) for c, s in states.items()}
 
 
 def run_block(pairs, states: dict, summaries: dict, twins, params: RecurrenceParams):
@@ -140,16 +148,56 @@ def run_block(pairs, states: dict, summaries: dict, twins, params: RecurrencePar
         return _run_block(pairs, states, summaries, twins, params)
 
 
-def _run_block(pairs, states, summaries, twins, params):
-    tables, total, scanned = [], 0, 0
-    for a, b in pairs:
+def _run_chunked_block(pairs, state_chunks: list, summary_chunks: list, twins, params):
+    """run_block on the chunks the states were scattered in and the summaries made in."""
+    states = {c: s for chunk in state_chunks for c, s in chunk.items()}
+    summaries = {c: s for chunk in summary_chunks for c, s in chunk.items()}
+    return run_block(pairs, states, summaries, twins, params)
+
+
+def _run_block(pairs, states, summaries, twins, params, on_pair=None):
+    """The block's table, sorted a query clip at a time (pairs sorted by query clip
+    then sort small pieces, and the pieces do not interleave: no sort of the whole)."""
+    pieces, tables, total, scanned = [], [], 0, 0
+    for k, (a, b) in enumerate(pairs):
+        if tables and a != pairs[k - 1][0]:
+            pieces.append(MatchTable.concat(tables))
+            tables = []
         m = pair_matches(states[a], summaries[a], states[b], summaries[b], twins, params, a == b)
         total += m.pairs
         scanned += m.scanned
         n = len(m)
         tables.append(MatchTable(np.full(n, a, np.int64), m.window_row, np.full(n, b, np.int64),
                                  m.place_row, m.span, m.relation, m.tempo, m.distance))
-    return MatchTable.concat(tables), total, scanned
+        if on_pair is not None:
+            on_pair(a, b)
+    pieces.append(MatchTable.concat(tables))
+    return MatchTable.concat(pieces), total, scanned
+
+
+def query_blocks(pairs: list[tuple[int, int]], sizes: dict[int, int], workers: int) -> list[list]:
+    """Ordered clip pairs in blocks of whole query clips (a clip's pairs all in one
+    block, so the blocks' tables do not interleave and join without a sort), the
+    costliest query clips first, each block about ``GUIDED_SHARE`` / ``workers`` of
+    the cost (rows × rows) not yet in a block and no less than ``SMALLEST_BLOCK`` /
+    ``workers`` of the whole: big blocks first, small ones last. Each block's pairs
+    are sorted."""
+    groups: dict[int, list] = {}
+    for p in sorted(pairs):
+        groups.setdefault(p[0], []).append(p)
+    cost = {a: sum(sizes[a] * sizes[b] for _, b in ps) for a, ps in groups.items()}
+    total = sum(cost.values())
+    left, blocks, block, got = total, [], [], 0
+    for a in sorted(groups, key=lambda a: (-cost[a], a)):
+        block.append(a)
+        got += cost[a]
+        if got >= max(left * GUIDED_SHARE, total * SMALLEST_BLOCK) / max(1, workers):
+            blocks.append(block)
+            left -= got
+            block, got = [], 0
+    if block:
+        blocks.append(block)
+    return [[p for a in sorted(b) for p in groups[a]] for b in blocks]
 
 
 def split_blocks(pairs: list[tuple[int, int]], sizes: dict[int, int], count: int) -> list[list]:
@@ -198,8 +246,17 @@ def local_cluster(workers: int):
     # kernels it has loaded): spawned ones took 2.5 s (quiet machine) to 10 s (loaded)
     # to start and then imported bmsdb and loaded numba's cache each, which on small
     # archives was most of the run
+    # and Dask's own periodic work made less frequent: its statistical profiler (a
+    # stack sample every 10 ms), the event loops' 20 ms health check, the system
+    # monitor and the memory monitors cost an idle 2-worker cluster 14 % of a core
+    # (5.7 % in this process, 4 % in each worker), 1.6 % with these; no dashboard
+    # shows them here, and the memory limits are still watched every second
     with dask.config.set({"distributed.nanny.pre-spawn-environ": environ,
-                          "distributed.worker.multiprocessing-method": "fork"}):
+                          "distributed.worker.multiprocessing-method": "fork",
+                          "distributed.worker.profile.enabled": False,
+                          "distributed.admin.tick.interval": "1s",
+                          "distributed.admin.system-monitor.interval": "5s",
+                          "distributed.worker.memory.monitor-interval": "1s"}):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                             dashboard_address=None, silence_logs=logging.ERROR)
 
@@ -209,13 +266,12 @@ def _in_process(states, twins, params, basis, pairs, needed, progress):
     for k, c in enumerate(needed):
         summaries[c] = summarise_clip(states[c], twins, params, basis)
         _report(progress, k + 1, len(needed) + len(pairs), "summaries")
-    tables, total, scanned = [], 0, 0
-    for k, p in enumerate(pairs):
-        t, n, s = _run_block([p], states, summaries, twins, params)
-        tables.append(t)
-        total, scanned = total + n, scanned + s
-        _report(progress, len(needed) + k + 1, len(needed) + len(pairs), f"{p[0]}×{p[1]}")
-    return MatchTable.concat(tables), total, scanned
+    done = [len(needed)]
+
+    def on_pair(a, b):
+        done[0] += 1
+        _report(progress, done[0], len(needed) + len(pairs), f"{a}×{b}")
+    return _run_block(pairs, states, summaries, twins, params, on_pair)
 
 
 def _on_dask(states, twins, params, basis, pairs, needed, sizes, workers, scheduler, progress):
@@ -230,23 +286,36 @@ def _on_dask(states, twins, params, basis, pairs, needed, sizes, workers, schedu
     except OSError as exc:
         raise StoreError(f"cannot reach the Dask scheduler {scheduler or '(local)'}: {exc}") from None
     try:
-        n_workers = max(1, len(client.scheduler_info().get("workers", {})) or workers)
-        blocks = split_blocks(pairs, sizes, BLOCKS_PER_WORKER * n_workers)
-        state_futures = {c: client.scatter(states[c]) for c in needed}
-        summary_futures = {c: client.submit(_summarise, state_futures[c], twins, params, basis, pure=False)
-                           for c in needed}
-        futures = []
-        for block in blocks:
-            clips = sorted({c for p in block for c in p})
-            futures.append(client.submit(run_block, block, {c: state_futures[c] for c in clips},
-                                         {c: summary_futures[c] for c in clips}, twins, params,
-                                         pure=False))
+        info = client.scheduler_info().get("workers", {})
+        n_workers = max(1, sum(int(w.get("nthreads", 1)) for w in info.values()) or workers)
+        # the states in one scatter (one call per clip cost the driver 12 s for 674
+        # clips), in chunks of about equal rows, one summary task per chunk
+        chunks = split_blocks([(c, c) for c in needed], sizes, 2 * n_workers)
+        chunks = [sorted(c for c, _ in chunk) for chunk in chunks]
+        chunk_of = {c: k for k, chunk in enumerate(chunks) for c in chunk}
+        state_chunks = client.scatter([{c: states[c] for c in chunk} for chunk in chunks])
+        summary_chunks = [client.submit(_summarise_chunk, f, twins, params, basis, pure=False)
+                          for f in state_chunks]
+        blocks = query_blocks(pairs, sizes, n_workers)
+
+        def submit(block):
+            used = sorted({chunk_of[c] for p in block for c in p})
+            return client.submit(_run_chunked_block, block, [state_chunks[k] for k in used],
+                                 [summary_chunks[k] for k in used], twins, params, pure=False)
+        # one block per worker thread at a time, biggest first, the next handed out
+        # as one ends (before its result is fetched, so the worker hardly waits): a
+        # block queued behind a long one on a busy worker cannot leave another idle
+        waiting = iter(blocks)
+        running = as_completed([submit(b) for b in islice(waiting, n_workers)])
         tables, total, scanned = [], 0, 0
-        for k, future in enumerate(as_completed(futures)):
+        for k, future in enumerate(running):
+            following = next(waiting, None)
+            if following is not None:
+                running.add(submit(following))
             t, n, s = future.result()
             tables.append(t)
             total, scanned = total + n, scanned + s
-            _report(progress, k + 1, len(futures), "blocks")
+            _report(progress, k + 1, len(blocks), "blocks")
         return MatchTable.concat(tables), total, scanned
     finally:
         client.close()

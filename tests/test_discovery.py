@@ -16,7 +16,7 @@ import pytest
 import bmsdb
 from bmsdb.archive import Archive
 from bmsdb.discovery import (DiscoveryParams, compute_matches, discover, families_of, family,
-                             family_list, split_blocks)
+                             family_list, query_blocks, split_blocks)
 from bmsdb.errors import ParameterError
 from bmsdb.families import MatchTable
 from bmsdb.poses import SLOT_TWINS, pose_states
@@ -182,6 +182,23 @@ def test_the_split_does_not_change_the_matches(planted_states):
                                for b in reversed(blocks)])
     for f in MatchTable.FIELDS:
         np.testing.assert_array_equal(getattr(parts, f), getattr(whole, f))
+
+
+def test_query_blocks_hold_every_pair_once_whole_query_clips_biggest_first():
+    rng = np.random.default_rng(3)
+    sizes = {c: int(rng.integers(20, 500)) for c in range(1, 120)}
+    pairs = [(a, b) for a in sizes for b in sizes if (a + b) % 3]     # not all pairs
+    for workers in (1, 2, 5):
+        blocks = query_blocks(pairs, sizes, workers)
+        assert sorted(p for b in blocks for p in b) == sorted(pairs)
+        owner = {}
+        for k, block in enumerate(blocks):
+            assert block == sorted(block)
+            for a, _ in block:
+                assert owner.setdefault(a, k) == k          # a query clip's pairs in one block
+        cost = [sum(sizes[a] * sizes[b] for a, b in block) for block in blocks]
+        assert max(cost) == cost[0] and cost[-1] < cost[0] / 4   # big blocks first, small last
+    assert query_blocks([], sizes, 2) == []
 
 
 def _lexsorted(table):
