@@ -213,6 +213,18 @@ def split_blocks(pairs: list[tuple[int, int]], sizes: dict[int, int], count: int
     return [b for b in blocks if b]
 
 
+def _row_chunks(clips, sizes: dict[int, int], count: int) -> list[list[int]]:
+    """Clips in ``count`` chunks of about equal rows (longest first, each to the
+    chunk with fewest so far), each chunk sorted."""
+    chunks = [[] for _ in range(max(1, min(count, len(clips))))]
+    rows = [0] * len(chunks)
+    for c in sorted(clips, key=lambda c: (-sizes[c], c)):
+        k = int(np.argmin(rows))
+        chunks[k].append(c)
+        rows[k] += sizes[c]
+    return [sorted(chunk) for chunk in chunks if chunk]
+
+
 def compute_matches(states: dict[int, np.ndarray], twins, params: RecurrenceParams, pairs,
                     *, workers: int = 1, scheduler: str | None = None, progress=None):
     """The match table of the given ordered clip pairs, and (pairs, scanned) counts.
@@ -290,8 +302,7 @@ def _on_dask(states, twins, params, basis, pairs, needed, sizes, workers, schedu
         n_workers = max(1, sum(int(w.get("nthreads", 1)) for w in info.values()) or workers)
         # the states in one scatter (one call per clip cost the driver 12 s for 674
         # clips), in chunks of about equal rows, one summary task per chunk
-        chunks = split_blocks([(c, c) for c in needed], sizes, 2 * n_workers)
-        chunks = [sorted(c for c, _ in chunk) for chunk in chunks]
+        chunks = _row_chunks(needed, sizes, 2 * n_workers)
         chunk_of = {c: k for k, chunk in enumerate(chunks) for c in chunk}
         state_chunks = client.scatter([{c: states[c] for c in chunk} for chunk in chunks])
         summary_chunks = [client.submit(_summarise_chunk, f, twins, params, basis, pure=False)
