@@ -131,3 +131,41 @@ def anti_diagonal_run_table(angle, ks, limit, min_len, reach):  # pragma: no cov
                 means[used] = numpy_sum(values, a, b - a) / (b - a)
                 used += 1
     return table[:used], means[:used]
+
+
+@njit(cache=True, nogil=True)
+def near_axis_minima(angle, count):  # pragma: no cover - compiled
+    """angle (N, N) float64 -> (2N,): for each anti-diagonal k = i + j the least
+    angle[i, j] over its pairs with j − i in 1..2·count (NaN if one is NaN, as
+    np.minimum has it; inf where there is none)."""
+    n = angle.shape[0]
+    out = np.full(2 * n, np.inf)
+    for gap in range(1, 2 * count + 1):
+        for i in range(n - gap):
+            k = 2 * i + gap
+            v = angle[i, i + gap]
+            if v != v:
+                out[k] = v
+            elif v < out[k]:
+                out[k] = v
+    return out
+
+
+@njit(cache=True, nogil=True)
+def isolated_spots(rows, cols, n, radius, most):  # pragma: no cover - compiled
+    """Candidate cells (rows, cols) (K,) int64, best first -> the positions of
+    those kept: each cell not within ``radius`` (a square) of a cell kept
+    before it, among the first ``most`` candidates."""
+    taken = np.zeros((n, n), np.bool_)
+    kept = np.empty(min(rows.size, most), np.int64)
+    used = 0
+    for k in range(min(rows.size, most)):
+        a, b = rows[k], cols[k]
+        if taken[a, b]:
+            continue
+        kept[used] = k
+        used += 1
+        for r in range(max(0, a - radius), min(n, a + radius + 1)):
+            for c in range(max(0, b - radius), min(n, b + radius + 1)):
+                taken[r, c] = True
+    return kept[:used]

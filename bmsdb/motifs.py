@@ -317,14 +317,9 @@ def _diagonal_minima(angle: np.ndarray, lags: np.ndarray, block: int = 64) -> np
 def _near_axis_minima(angle: np.ndarray, count: int) -> np.ndarray:
     """For each anti-diagonal k = i + j, the least angle[i, j] among its ``count``
     pairs with i < j nearest the identity axis (j − i = 1, 3, … for odd k; 2, 4, …
-    for even k). (N, N) -> (2N,)."""
-    n = angle.shape[0]
-    out = np.full(2 * n, np.inf)
-    for gap in range(1, 2 * count + 1):
-        i = np.arange(n - gap)
-        k = 2 * i + gap
-        out[k] = np.minimum(out[k], angle[i, i + gap])   # one pair per k and gap
-    return out
+    for even k). (N, N) -> (2N,); compiled (one numpy pass a gap was 1 ms a clip)."""
+    from ._motif_kernel import near_axis_minima
+    return near_axis_minima(np.ascontiguousarray(angle, dtype=np.float64), int(count))
 
 
 def _suppress_neighbours(found):
@@ -377,16 +372,15 @@ def state_spots(angle: np.ndarray, limit: float, gap: int, radius: int) -> list[
     i, j = np.nonzero(np.triu(angle < limit, gap))
     if i.size == 0:
         return []
+    from ._motif_kernel import isolated_spots
     order = np.argsort(angle[i, j], kind="stable")
-    kept: list[tuple[int, int, float]] = []
-    taken = np.zeros((n, n), bool)
-    for k in order[:20000]:
-        a, b = int(i[k]), int(j[k])
-        if taken[a, b]:
-            continue
-        kept.append((a, b, float(angle[a, b])))
-        taken[max(0, a - radius):a + radius + 1, max(0, b - radius):b + radius + 1] = True
-    return kept
+    rows, cols = i[order].astype(np.int64), j[order].astype(np.int64)
+    kept = isolated_spots(rows, cols, n, int(radius), MAX_STATE_SPOTS)
+    return [(a, b, float(angle[a, b])) for a, b in zip(rows[kept].tolist(), cols[kept].tolist())]
+
+
+#: candidate spots a state detector looks at, best first
+MAX_STATE_SPOTS = 20000
 
 
 def _on_run(a: int, b: int, angle: np.ndarray, limit: float, length: int) -> bool:

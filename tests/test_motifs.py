@@ -254,3 +254,38 @@ def test_the_compiled_diagonal_walks_give_the_numpy_runs_and_means_bit_for_bit(f
             assert got == _anti_diagonal_runs_numpy(angle, limit, min_len, reach, ks.tolist())
             rows["palindrome"] += len(got)
     assert min(rows.values()) > 50, rows      # the comparison saw many runs of each kind
+
+
+def _state_spots_python(angle, limit, gap, radius):
+    """The loop the compiled one replaced: candidates best first, each kept
+    unless a kept one's square of ``radius`` covers it."""
+    n = angle.shape[0]
+    if n <= gap:
+        return []
+    i, j = np.nonzero(np.triu(angle < limit, gap))
+    order = np.argsort(angle[i, j], kind="stable")
+    kept, taken = [], np.zeros((n, n), bool)
+    for k in order[:20000]:
+        a, b = int(i[k]), int(j[k])
+        if taken[a, b]:
+            continue
+        kept.append((a, b, float(angle[a, b])))
+        taken[max(0, a - radius):a + radius + 1, max(0, b - radius):b + radius + 1] = True
+    return kept
+
+
+def test_the_compiled_state_spots_are_the_loops(fixtures_dir):
+    """On a real Z and on quantised random matrices with many ties: the same spots
+    in the same order, at radii that reach past the edges."""
+    from bmsdb.motifs import state_spots
+    from bmsdb.spectra import clip_states, equivalent_angle, similarity
+    s = clip_states(bmsdb.read_clip(fixtures_dir / "07_01.amc"))
+    real = equivalent_angle(1.0 - similarity(s.a[::4], metric="paper", weights=s.weights), "paper")
+    rng = np.random.default_rng(4)
+    found = 0
+    for angle in (real, np.round(rng.uniform(0, 20, (120, 120)) / 0.5) * 0.5, np.zeros((3, 3))):
+        for limit, gap, radius in ((8.0, 10, 4), (15.0, 1, 0), (25.0, 2, 40)):
+            got = state_spots(angle, limit, gap, radius)
+            assert got == _state_spots_python(angle, limit, gap, radius)
+            found += len(got)
+    assert found > 100
