@@ -77,15 +77,19 @@ def _grown(table, means, used):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
+def _walk_buffers(n):  # pragma: no cover - compiled
+    """A diagonal's values (n,), and a first table of runs and their means."""
+    return np.empty(n), np.empty((16, 3), np.int64), np.empty(16)
+
+
+@njit(cache=True, nogil=True)
 def diagonal_run_table(angle, lags, limit, min_len):  # pragma: no cover - compiled
     """angle (N, N) float64, lags (L,) int64 -> ((R, 3) int64 of (lag, start,
     end), (R,) float64 means): along each off-diagonal angle[i, i + lag], the
     runs of at least min_len frames where its 3-frame moving average is under
     limit, with the mean angle over each run as ``np.mean`` gives it."""
     n = angle.shape[0]
-    values = np.empty(n)
-    table = np.empty((16, 3), np.int64)
-    means = np.empty(16)
+    values, table, means = _walk_buffers(n)
     used = 0
     for lag in lags:
         m = n - lag
@@ -110,9 +114,7 @@ def anti_diagonal_run_table(angle, ks, limit, min_len, reach):  # pragma: no cov
     moving average is under limit and whose inner end comes within 2·reach
     frames of the identity axis, with each run's mean as ``np.mean`` gives it."""
     n = angle.shape[0]
-    values = np.empty(n)
-    table = np.empty((16, 3), np.int64)
-    means = np.empty(16)
+    values, table, means = _walk_buffers(n)
     used = 0
     for k in ks:
         i0 = max(0, k - (n - 1))
