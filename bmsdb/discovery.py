@@ -200,19 +200,6 @@ def query_blocks(pairs: list[tuple[int, int]], sizes: dict[int, int], workers: i
     return [[p for a in sorted(b) for p in groups[a]] for b in blocks]
 
 
-def split_blocks(pairs: list[tuple[int, int]], sizes: dict[int, int], count: int) -> list[list]:
-    """Ordered clip pairs in ``count`` blocks of about equal cost (rows × rows),
-    biggest pairs first, each to the block with least so far."""
-    order = sorted(pairs, key=lambda p: (-sizes[p[0]] * sizes[p[1]], p))
-    blocks = [[] for _ in range(max(1, min(count, len(order))))]
-    load = [0] * len(blocks)
-    for p in order:
-        k = int(np.argmin(load))
-        blocks[k].append(p)
-        load[k] += sizes[p[0]] * sizes[p[1]]
-    return [b for b in blocks if b]
-
-
 def _row_chunks(clips, sizes: dict[int, int], count: int) -> list[list[int]]:
     """Clips in ``count`` chunks of about equal rows (longest first, each to the
     chunk with fewest so far), each chunk sorted."""

@@ -16,7 +16,7 @@ import pytest
 import bmsdb
 from bmsdb.archive import Archive
 from bmsdb.discovery import (DiscoveryParams, compute_matches, discover, families_of, family,
-                             family_list, query_blocks, split_blocks)
+                             family_list, query_blocks)
 from bmsdb.errors import ParameterError
 from bmsdb.families import MatchTable
 from bmsdb.poses import SLOT_TWINS, pose_states
@@ -168,6 +168,20 @@ def test_a_clip_shorter_than_a_window_matches_nothing_and_is_no_error(walk_state
 
 
 # ---- distributed ----------------------------------------------------------------------------
+def split_blocks(pairs: list[tuple[int, int]], sizes: dict[int, int], count: int) -> list[list]:
+    """Ordered clip pairs in ``count`` blocks of about equal cost (rows × rows),
+    biggest pairs first, each to the block with least so far: blocks whose
+    tables interleave, unlike discovery's own (``query_blocks``)."""
+    order = sorted(pairs, key=lambda p: (-sizes[p[0]] * sizes[p[1]], p))
+    blocks = [[] for _ in range(max(1, min(count, len(order))))]
+    load = [0] * len(blocks)
+    for p in order:
+        k = int(np.argmin(load))
+        blocks[k].append(p)
+        load[k] += sizes[p[0]] * sizes[p[1]]
+    return [b for b in blocks if b]
+
+
 def test_the_split_does_not_change_the_matches(planted_states):
     rp = DiscoveryParams().recurrence()
     pairs = [(a, b) for a in planted_states for b in planted_states]

@@ -243,10 +243,10 @@ class Catalogue:
         rows = []
         now = datetime.now(timezone.utc)
         for c in clips:
-            key = subject_of(c["name"], c["metadata"])
-            if key[0] not in subjects:
-                subjects[key[0]] = self.subject_for(session, *key)
-            subject = subjects[key[0]]
+            key = subject_of(c["name"], c["metadata"])   # (name, description)
+            if key not in subjects:
+                subjects[key] = self.subject_for(session, *key)
+            subject = subjects[key]
             rows.append({"name": c["name"], "content_sha256": c["content_sha256"],
                          "payload_sha256": c["payload_sha256"], "fps": float(c["fps"]),
                          "frames": int(c["frames"]), "duration": c["frames"] / c["fps"],
