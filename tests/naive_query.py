@@ -14,6 +14,14 @@ def paper_distance(a, b):
     return float(np.mean([1.0 - abs(float(np.dot(x, y))) for x, y in zip(a, b)]))
 
 
+def distance_table(samples, frames):
+    """paper_distance of every sample against every frame, by broadcasting (the
+    pair by pair loop was most of test_query's minutes). samples (M, J, 4),
+    frames (F, J, 4) -> (M, F)."""
+    dots = np.sum(samples[:, None] * frames[None, :], axis=-1)     # (M, F, J)
+    return np.mean(1.0 - np.abs(dots), axis=-1)
+
+
 def brute_force_hits(phrase, index):
     """Samples and stored rows read with the phrase's footing (the reading itself is
     checked against its own reference, tests/naive_local_poses.py), float32 rows as
@@ -24,8 +32,7 @@ def brute_force_hits(phrase, index):
     for clip_id, entry in index.entries.items():
         states = read_footing(index.clip_states(clip_id), phrase.footing).astype(np.float64)
         idx = analysis_frames(entry.frames, entry.fps, 30.0)
-        # every sample against every frame, once
-        table = np.array([[paper_distance(s, f) for f in states] for s in samples])
+        table = distance_table(samples, states)     # every sample against every frame, once
         paths = band_paths if phrase.variant == "band" else uniform_paths
         for t0, first, last, tempo, mean in paths(phrase, table):
             if mean <= limit:

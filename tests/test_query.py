@@ -301,13 +301,23 @@ def _cascade_phrase(clips, index, states, case, top=12):
                        variant=variant, spacing=spacing, footing=footing)
 
 
+def test_the_references_table_is_the_distance_written_out_pair_by_pair(planted):
+    from naive_query import distance_table, paper_distance
+    clips, _ = planted
+    samples, frames = clips[0].states()[0][300:340:4], clips[3].states()[0][::7]
+    table = distance_table(samples, frames)
+    assert table.shape == (len(samples), len(frames)) and table.max() > 0.01
+    for m, f in np.random.default_rng(0).integers(0, table.shape, size=(40, 2)):
+        assert table[m, f] == pytest.approx(paper_distance(samples[m], frames[f]), abs=1e-14)
+
+
 def test_the_start_floor_never_exceeds_a_path_from_that_start(tmp_path, planted):
     """The floor of every start (from a few anchors and the triangle inequality of
     √D) lies under the distance of every path from it at every tempo (or band
     choice), each written out from the brute-force scan's table; in float32 (the
     large-archive path) and float64 alike, and not trivially low."""
     import bmsdb.query as query
-    from naive_query import band_paths, paper_distance, uniform_paths
+    from naive_query import band_paths, distance_table, uniform_paths
     from bmsdb.poses import read_footing
     clips, _ = planted
     heading, twins = build_index(tmp_path, clips)
@@ -319,7 +329,7 @@ def test_the_start_floor_never_exceeds_a_path_from_that_start(tmp_path, planted)
         phrase = replace(phrase, samples=read_footing(phrase.samples, phrase.footing))
         entry = index.entries[3]                       # a clip holding the planted mirror
         rows = read_footing(index.clip_states(3), phrase.footing).astype(np.float64)
-        table = np.array([[paper_distance(s, f) for f in rows] for s in phrase.samples])
+        table = distance_table(phrase.samples, rows)
         best = {}
         for t0, *_, mean in (band_paths if case[0] == "band" else uniform_paths)(phrase, table):
             best[t0] = min(best.get(t0, np.inf), mean)
