@@ -135,6 +135,20 @@ def rss_mb(pid: int) -> float:
     return round(psutil.Process(pid).memory_info().rss / 2**20, 1)
 
 
+def file_backed_mb(pid: int) -> float:
+    """The part of the resident set that maps files (libraries' code, the pose
+    index's memory-mapped lists): shared with the page cache, and more or less
+    of it mapped as the kernel maps cached neighbours of a page touched, so the
+    resident figure moves from run to run by that much (/proc/PID/smaps_rollup)."""
+    fields = {}
+    with open(f"/proc/{pid}/smaps_rollup") as fh:
+        for line in fh:
+            key, _, rest = line.partition(":")
+            if rest.strip().endswith("kB"):
+                fields[key] = int(rest.split()[0])
+    return round((fields["Rss"] - fields["Anonymous"] - fields.get("Shmem", 0)) / 1024, 1)
+
+
 def serve(store: Path, clips: list[str], runs: int) -> dict:
     port = free_port()
     started = time.perf_counter()
@@ -177,6 +191,7 @@ def serve(store: Path, clips: list[str], runs: int) -> dict:
         assert all(s == 200 for s, _, _ in q), q[0][1][:300]
         out["phrase_over_http"] = percentiles([t for _, _, t in q])
         out["rss_after_clip_pages_and_queries_mb"] = rss_mb(process.pid)
+        out["file_backed_after_clip_pages_and_queries_mb"] = file_backed_mb(process.pid)
     finally:
         os.killpg(process.pid, signal.SIGTERM)
         process.wait(timeout=30)
@@ -241,7 +256,8 @@ def main() -> int:
 def print_serve(s: dict, picks: int) -> None:
     print(f"serve: up in {s['startup_s']} s, {s['rss_after_start_mb']} MB resident; "
           f"{s['rss_after_archive_page_mb']} MB after the archive page, "
-          f"{s['rss_after_clip_pages_and_queries_mb']} MB after {picks} clip pages and queries")
+          f"{s['rss_after_clip_pages_and_queries_mb']} MB after {picks} clip pages and queries "
+          f"(of which {s['file_backed_after_clip_pages_and_queries_mb']} MB maps files)")
     for key in ("archive_page_first_screen", "archive_page_filtered", "archive_page_deeper_pages",
                 "clip_page_first_visit", "clip_page_again", "phrase_over_http"):
         print(f"  {key:28s} p50 {s[key]['p50_ms']:7.1f} ms  p95 {s[key]['p95_ms']:7.1f} ms")

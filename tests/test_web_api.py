@@ -539,8 +539,9 @@ def test_a_full_heavy_queue_answers_503_with_retry_after(store):
 
 
 def test_the_server_starts_without_reading_clip_files(store, monkeypatch):
-    """No warm-up: start-up and the archive page open no clip file; a clip page
-    opens only its own."""
+    """No warm-up: start-up (its background preparation of code, readers
+    included, run to the end) and the archive page open no clip file; a clip
+    page opens only its own."""
     from bmsdb.store import hdf5
     opened = []
     original = hdf5.ClipFile.__init__
@@ -551,7 +552,10 @@ def test_the_server_starts_without_reading_clip_files(store, monkeypatch):
 
     monkeypatch.setattr(hdf5.ClipFile, "__init__", counting)
     with TestClient(open_app(store)) as c:
-        get_json(c, "/api/status")
+        deadline = time.monotonic() + 60
+        while not get_json(c, "/api/status")["warm"]["prepared"]:
+            assert time.monotonic() < deadline, "the server's preparation did not finish"
+            time.sleep(0.05)
         get_json(c, "/api/clips")
         get_json(c, "/api/clips?motif=anti_phase&q=walk&limit=2")
         assert opened == []

@@ -257,6 +257,25 @@ class OncePerKey:
             return self._locks.setdefault(key, threading.Lock())
 
 
+#: The smallest BVH hierarchy (a clip file keeps its rig's as text), for
+#: :func:`_prepare_clip_readers`.
+TINY_BVH = ("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition "
+            "Zposition Zrotation Xrotation Yrotation\n  End Site\n  {\n    OFFSET 0 1 0\n  }\n}\n")
+
+
+def _prepare_clip_readers() -> None:
+    """The clip page's readers, loaded on tiny inputs and no file: h5py and the
+    clip file's module, a rig's parser, the stored spectra's decoder (compiled)
+    and the PNG encoder. Loading them at the first clip visit was ~100 ms of it."""
+    from PIL import Image
+
+    from ..io.formats import format_named
+    from ..store import hdf5, planar  # noqa: F401  (hdf5: h5py and the clip file's reader)
+    format_named("bvh").skeleton_from_text(TINY_BVH, "prepare")
+    planar.decode_symmetric(planar.encode_symmetric(np.eye(3, dtype=np.uint16)))
+    Image.new("RGB", (2, 2)).save(io.BytesIO(), format="PNG", compress_level=1)
+
+
 def encode_png(picture) -> bytes:
     """The picture as PNG with its metadata as text (key ``bmsdb``), quickly:
     zlib level 1 is ~5× faster than the default and ~2% larger here."""
@@ -661,6 +680,7 @@ class BrowserService:
         block_mean_spectra(q, None, twins=twins, block=4, metric=METRIC, dtype=np.float32)
         block_mean_spectra(q, q[:20], twins=twins, block=4, metric=METRIC, dtype=np.float32)
         frame_distances(q[:1], q[1:2], metric=METRIC)
+        _prepare_clip_readers()
         try:
             self.pose_index.get()
         except BmsdbError as exc:   # no index yet: queries will say so
