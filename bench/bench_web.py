@@ -8,8 +8,9 @@ clips is made in a temporary folder and indexed. Then:
 
 * first: the first server of the process, which also loads numba's compiled
   kernels; cold: a new server with nothing cached; both on a first visit.
-* warm: later visits (the server keeps pictures and poses in memory; `bmsdb
-  serve` makes them for every clip at start-up, this run on the first visit).
+* warm: later visits (the server keeps pictures and poses in memory once made;
+  `bmsdb serve --warm` makes them for every clip at start-up, by default and in
+  this run they are made on a clip's first visit).
 * "usable" is when the page has both spectrum pictures decoded and the player
   drawing the first pose (``window.bmsdbTimings``, ms since navigation start).
 * hover: the pointer moved over points of the triangle view; "distance" is the
