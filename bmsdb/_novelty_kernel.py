@@ -8,7 +8,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from . import _pairwise
 from ._pairwise import numpy_sum
+from ._kernel_cache import renew_stale
+
+# this module's kernels compile _pairwise's into them, which numba's cache does not see
+renew_stale(__file__, _pairwise.__file__)
 
 
 @njit(cache=True, nogil=True)

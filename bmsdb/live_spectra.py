@@ -55,8 +55,13 @@ from numba import njit
 
 from .errors import ParameterError
 from .motifs import Finding, MotifParams, first_cycle, frames_in, iou, overlap_fraction, limit_score
+from ._kernel_cache import renew_stale
+from .spectra import kernels as spectra_kernels
 from .spectra.kernels import add_abs_dots_two_rows
 from .spectra.metrics import check_twins, equivalent_angle, normalized_weights
+
+# _two_rows compiles spectra.kernels' loop into it, which numba's cache does not see
+renew_stale(__file__, spectra_kernels.__file__)
 
 #: (w, x, y, z) -> (w, x, −y, −z): the mirror of one rotation
 _MIRROR_SIGNS = np.array([1.0, 1.0, -1.0, -1.0])

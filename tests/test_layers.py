@@ -16,7 +16,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("base", ("bmsdb.errors", "bmsdb.plain", "bmsdb.versions", "bmsdb.rotations", "bmsdb._phrase_kernel",
               "bmsdb._quat_kernel", "bmsdb._pose_kernel", "bmsdb._motif_kernel",
               "bmsdb._pairwise", "bmsdb._novelty_kernel", "bmsdb._decimal_kernel",
-              "bmsdb._planar_kernel")),
+              "bmsdb._planar_kernel", "bmsdb._kernel_cache")),
     ("model", ("bmsdb.skeleton", "bmsdb.motion", "bmsdb.rig")),
     ("kinematics", ("bmsdb.kinematics",)),
     ("sources", ("bmsdb.io",)),

@@ -12,7 +12,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from . import _amc_scan
 from ._amc_scan import _POW10, _fast_number
+from .._kernel_cache import renew_stale
+
+# this module's kernels compile _amc_scan's into them, which numba's cache does not see
+renew_stale(__file__, _amc_scan.__file__)
 
 __all__ = ["scan_bvh_frames", "_POW10", "FITS", "DOES_NOT_FIT"]
 
