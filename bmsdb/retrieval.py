@@ -17,7 +17,7 @@ from .query import (DEFAULT_FOOTING, DEFAULT_MAX_DEG, DEFAULT_TEMPO, DEFAULT_VAR
                     NATURAL_SPACING, Hit, make_phrase, search_phrase)
 from .store.models import Clip as ClipRow
 from .store.models import Segment
-from .store.motif_rows import labels_of, labels_of_motif, segments_of
+from .store.motif_rows import labels_of, labels_of_motif, segment_positions, segments_of
 
 
 # ---- queries ------------------------------------------------------------------------
@@ -60,12 +60,11 @@ def motif_query(archive, motif: str, min_score: float = 0.0, limit: int | None =
     if motif not in MOTIFS:
         raise ParameterError(f"unknown motif {motif!r}; choose one of {', '.join(MOTIFS)}")
     with archive.catalogue.session() as session:
-        segments = {}
+        labels = list(labels_of_motif(session, motif, min_score, limit))
+        places = segment_positions(session, {label.clip_id for label, _, _ in labels})
         out = []
-        for label, name, fps in labels_of_motif(session, motif, min_score, limit):
-            if name not in segments:
-                segments[name] = [s.id for s in segments_of(session, label.clip_id)]
-            seg = segments[name].index(label.segment_id) if label.segment_id in segments[name] else None
+        for label, name, fps in labels:
+            seg = places[label.clip_id].get(label.segment_id)
             out.append({"clip": name, "segment": seg, "motif": label.motif,
                         "start": label.start_frame, "end": label.end_frame,
                         "start_s": round(label.start_frame / fps, 3), "end_s": round(label.end_frame / fps, 3),

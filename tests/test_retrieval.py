@@ -64,6 +64,35 @@ def test_ingest_stores_motifs_and_builds_the_index(archive):
     assert set(pose.entries) == set(clips)
 
 
+def test_a_motif_query_places_each_label_in_its_clips_segments_in_a_few_statements(archive):
+    """Each hit's segment is the label's place among its clip's segments, as a
+    lookup clip by clip finds it, and the statements sent do not grow with the
+    clips (a query a clip was 0.6 s of ``ls --motif`` on 1,458 real clips)."""
+    from sqlalchemy import event
+    from bmsdb.store.motif_rows import labels_of_motif, segments_of
+    statements = []
+
+    def count(conn, cursor, statement, *rest):
+        statements.append(statement)
+
+    for motif in ("path_repetition", "stillness", "anti_phase"):
+        statements.clear()
+        event.listen(archive.catalogue.engine, "before_cursor_execute", count)
+        try:
+            hits = motif_query(archive, motif)
+        finally:
+            event.remove(archive.catalogue.engine, "before_cursor_execute", count)
+        with archive.catalogue.session() as session:
+            expected = []
+            for label, name, _ in labels_of_motif(session, motif):
+                ids = [seg.id for seg in segments_of(session, label.clip_id)]
+                expected.append((name, ids.index(label.segment_id) if label.segment_id in ids else None))
+        assert [(h["clip"], h["segment"]) for h in hits] == expected, motif
+        assert any(place is not None for _, place in expected)
+        if len({name for name, _ in expected}) >= 2:
+            assert len(statements) <= 3, statements
+
+
 def test_phrase_query_over_the_archive(archive):
     # hits within 20° and apart (the K best, whatever their distance, is the
     # default now: the far ones are other phrases, not this test's subject)

@@ -12,6 +12,8 @@ from .models import Clip, Descriptor, MotifLabel, Segment
 
 #: Which motif descriptors the rows hold (bumped when descriptors change shape).
 DESCRIPTOR_KIND = "motif-v1"
+#: ids in one ``IN (...)``: well under SQLite's and PostgreSQL's limits on bound parameters
+IN_CHUNK = 900
 
 
 def store_motifs(session: Session, clip_id: int, result, new: bool = False) -> None:
@@ -84,7 +86,21 @@ def segment_ids(session: Session, clip_ids=None) -> set[int]:
 
 def segments_of(session: Session, clip_id: int) -> list[Segment]:
     return list(session.scalars(select(Segment).where(Segment.clip_id == clip_id)
-                                .order_by(Segment.start_frame)))
+                                .order_by(Segment.start_frame, Segment.id)))
+
+
+def segment_positions(session: Session, clip_ids) -> dict[int, dict[int, int]]:
+    """{clip id: {segment row id: its place in the clip, as segments_of orders
+    them}} for many clips in a few queries: a query a clip was 0.6 s of
+    ``ls --motif`` on 1,458 clips."""
+    ids = sorted(set(clip_ids))
+    out: dict[int, dict[int, int]] = {i: {} for i in ids}
+    for k in range(0, len(ids), IN_CHUNK):
+        query = (select(Segment.clip_id, Segment.id).where(Segment.clip_id.in_(ids[k:k + IN_CHUNK]))
+                 .order_by(Segment.clip_id, Segment.start_frame, Segment.id))
+        for clip_id, segment_id in session.execute(query):
+            out[clip_id][segment_id] = len(out[clip_id])
+    return out
 
 
 def labels_of(session: Session, clip_id: int) -> list[MotifLabel]:
