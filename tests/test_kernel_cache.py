@@ -56,10 +56,13 @@ def _scaled_one(pkg: Path) -> int:
 
 
 def _change_step(pkg: Path, step: int) -> None:
+    """An edit of dep.py after the caches were written: they are dated 5 s before
+    it, whatever the file system's clock grain."""
     dep = pkg / "dep.py"
-    before = dep.stat().st_mtime
     dep.write_text(DEPENDENCY.format(step=step))
-    os.utime(dep, (before + 5, before + 5))    # newer than the cache, whatever the clock's grain
+    edited = dep.stat().st_mtime
+    for cache in (pkg / "__pycache__").glob("*.nb[ic]"):
+        os.utime(cache, (edited - 5, edited - 5))
 
 
 def test_a_changed_dependency_recompiles_the_kernel_that_calls_it(tmp_path):
