@@ -11,6 +11,7 @@ import numpy as np
 from .archive import Archive
 from .resolve import load_clip, names_a_file
 from .errors import ParameterError, StoreError
+from .listing import motif_summary
 from .motifs import MOTIFS, analyse_clip
 from .poses import direction_states
 from .query import (DEFAULT_FOOTING, DEFAULT_MAX_DEG, DEFAULT_TEMPO, DEFAULT_VARIANT,
@@ -90,15 +91,8 @@ def clip_motifs(archive, clip: str) -> dict:
 
 def clips_with_motif(archive, motif: str) -> list[dict]:
     """For ``ls --motif``: each clip having the motif, with its segments that do."""
-    rows: dict[str, dict] = {}
-    for hit in motif_query(archive, motif):
-        entry = rows.setdefault(hit["clip"], {"clip": hit["clip"], "count": 0, "segments": set(),
-                                              "best_score": 0.0})
-        entry["count"] += 1
-        entry["best_score"] = max(entry["best_score"], hit["score"])
-        if hit["segment"] is not None:
-            entry["segments"].add(hit["segment"])
-    return [{**r, "segments": sorted(r["segments"])} for r in sorted(rows.values(), key=lambda r: r["clip"])]
+    summary = motif_summary((h["clip"], h["score"], h["segment"]) for h in motif_query(archive, motif))
+    return [summary[clip] for clip in sorted(summary)]
 
 
 def like_query(archive, clip: str, segment: int | None = None, top: int = 10) -> list[dict]:

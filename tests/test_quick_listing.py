@@ -130,3 +130,42 @@ def test_a_damaged_catalogue_is_explained_by_the_full_path(archive_store, tmp_pa
     assert quick_path(store, []) is None
     with pytest.raises(StoreError):
         list_clips(store, [])
+
+
+@pytest.mark.parametrize("where", [[], [("format", "amc")], [("name", "07_01")],
+                                   [("description", "walk")], [("subject", "no one")]])
+def test_the_quick_motif_listing_equals_the_catalogues(archive_store, where, monkeypatch):
+    """``ls --motif`` read with sqlite3 (each label's segment placed by a window
+    function) gives the rows the ORM's motif query and listing give, for every
+    motif; a motif with labels is answered without opening the archive."""
+    from bmsdb.listing import list_clips_with_motif
+    from bmsdb.motifs import MOTIFS
+    from bmsdb.retrieval import clips_with_motif
+    folder = ArchiveFolder.load(archive_store)
+    answered, placed = 0, 0
+    for motif in MOTIFS:
+        with Archive.open(archive_store) as archive:
+            rows = archive.list_clips(where)
+            having = {e["clip"]: e for e in clips_with_motif(archive, motif)}
+        expected = [dict(r, motif=motif, motif_segments=having[r["name"]]["segments"],
+                         motif_count=having[r["name"]]["count"],
+                         motif_best_score=having[r["name"]]["best_score"])
+                    for r in rows if r["name"] in having]
+        labels = sqlite_listing.motif_labels(folder.root / SQLITE_NAME, folder.archive_id, motif)
+        assert (labels is not None) and (bool(labels) == bool(having))
+        with monkeypatch.context() as m:
+            if labels:
+                m.setattr(Archive, "open", lambda *a, **k: pytest.fail("the archive was opened"))
+                answered += 1
+            got = list_clips_with_motif(archive_store, motif, where)
+        assert got == expected, motif
+        placed += sum(len(r["motif_segments"]) for r in got)
+    assert answered >= 3
+    if not where:
+        assert placed >= 3
+
+
+def test_an_unknown_motif_is_refused_by_the_full_path(archive_store):
+    from bmsdb.listing import list_clips_with_motif
+    with pytest.raises(ParameterError, match="unknown motif"):
+        list_clips_with_motif(archive_store, "moonwalk")

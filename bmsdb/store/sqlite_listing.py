@@ -38,6 +38,16 @@ _SELECT = ("SELECT c.id, c.name, s.name, c.fps, c.frames, c.duration, c.format, 
            "JOIN skeletons k ON k.id = c.skeleton_id")
 
 
+# a label's place among its clip's segments, as motif_rows.segment_positions numbers them;
+# labels with no score are left out, as labels_of_motif's ``score >= min_score`` leaves them
+_MOTIF_LABELS = (
+    "WITH places AS (SELECT id, clip_id, ROW_NUMBER() OVER (PARTITION BY clip_id "
+    "ORDER BY start_frame, id) - 1 AS place FROM segments) "
+    "SELECT c.name, l.score, p.place FROM motif_labels l JOIN clips c ON c.id = l.clip_id "
+    "LEFT OUTER JOIN places p ON p.id = l.segment_id AND p.clip_id = l.clip_id "
+    "WHERE l.motif = ? AND l.score >= 0.0")
+
+
 def list_clips(database: Path, archive_id: str,
                where: list[tuple[str, str]] | None = None) -> list[dict] | None:
     """Rows ``{id, name, subject, fps, frames, duration_s, format, skeleton, rig,
@@ -57,6 +67,21 @@ def list_clips(database: Path, archive_id: str,
              "duration_s": round(r[5], 6), "format": r[6], "skeleton": r[7], "rig": r[8],
              "source": r[9], "metadata": dict(json.loads(r[10]) or {}) if r[10] else {}}
             for r in rows]
+
+
+def motif_labels(database: Path, archive_id: str,
+                 motif: str) -> list[tuple[str, float, int | None]] | None:
+    """(clip name, score, place of its segment or None) of every label of one
+    motif, in no order, or None when the full path must answer (as list_clips)."""
+    if not os.access(database.parent, os.W_OK) or not database.is_file():
+        return None
+    try:
+        with _connect(database) as conn:
+            if not _is_current(conn, archive_id):
+                return None
+            return conn.execute(_MOTIF_LABELS, (motif,)).fetchall()
+    except sqlite3.Error:
+        return None
 
 
 class _connect:

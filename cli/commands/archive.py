@@ -94,6 +94,9 @@ def ls(ctx: typer.Context,
     if sort is None and motif is None:
         from bmsdb.listing import list_clips   # the quick path: no SQLAlchemy when it can
         rows = list_clips(store_of(ctx), conditions)
+    elif sort is None:
+        from bmsdb.listing import list_clips_with_motif   # likewise
+        rows = list_clips_with_motif(store_of(ctx), motif, conditions)
     else:
         rows = _listed_with_analysis(ctx, conditions, motif, sort)
     if json:
