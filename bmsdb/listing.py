@@ -1,5 +1,5 @@
 """The archive's clip listing for commands that must answer at once (``bmsdb
-ls``): straight from a SQLite catalogue when it is plainly current, else
+ls``, ``bmsdb ls --motif``): straight from a SQLite catalogue when it is plainly current, else
 through :class:`bmsdb.archive.Archive` (which migrates, refuses or explains).
 Both give the same rows; this module only avoids importing SQLAlchemy, the ORM
 and the numerics when they are not needed."""

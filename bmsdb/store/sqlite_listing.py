@@ -1,6 +1,7 @@
 """The clip listing read straight from a SQLite catalogue with the standard
-library's ``sqlite3``, for ``bmsdb ls``: importing SQLAlchemy and the ORM costs
-more than the whole answer (0.4 s of a 0.5 s listing here).
+library's ``sqlite3``, for ``bmsdb ls`` (and a motif's labels for ``ls --motif``):
+importing SQLAlchemy and the ORM costs more than the whole answer (0.4 s of a
+0.5 s listing here).
 
 It answers only when the catalogue is plainly current: a SQLite file in a
 folder this process may write, at :data:`~bmsdb.versions.CATALOGUE_REVISION`,
