@@ -4,8 +4,9 @@ blocks of 128 with eight running sums, halving longer arrays at a multiple of 8
 (numpy's ``pairwise_sum``), so a plain left-to-right loop differs in the last
 bits. Kernels that replace numpy code call this where the numpy code summed.
 
-numba's on-disk cache of a kernel that calls these is not renewed when this
-file changes: after editing it, delete ``bmsdb/__pycache__/*.nb[ic]``."""
+numba's on-disk cache of a kernel that calls these is not renewed by numba
+when this file changes: the modules that call them renew theirs
+(:func:`bmsdb._kernel_cache.renew_stale`)."""
 from __future__ import annotations
 
 import numpy as np

@@ -364,6 +364,10 @@ def symmetric(zs_deg: np.ndarray, moving: np.ndarray, fps: float, p: MotifParams
     return out
 
 
+#: candidate spots a state detector looks at, best first
+MAX_STATE_SPOTS = 20000
+
+
 def state_spots(angle: np.ndarray, limit: float, gap: int, radius: int) -> list[tuple[int, int, float]]:
     """Isolated local minima (i < j, j − i ≥ gap) under ``limit``: (i, j, angle)."""
     n = angle.shape[0]
@@ -377,10 +381,6 @@ def state_spots(angle: np.ndarray, limit: float, gap: int, radius: int) -> list[
     rows, cols = i[order].astype(np.int64), j[order].astype(np.int64)
     kept = isolated_spots(rows, cols, n, int(radius), MAX_STATE_SPOTS)
     return [(a, b, float(angle[a, b])) for a, b in zip(rows[kept].tolist(), cols[kept].tolist())]
-
-
-#: candidate spots a state detector looks at, best first
-MAX_STATE_SPOTS = 20000
 
 
 def _on_run(a: int, b: int, angle: np.ndarray, limit: float, length: int) -> bool:

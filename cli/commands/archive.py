@@ -91,14 +91,15 @@ def ls(ctx: typer.Context,
        json: bool = JSON_OPTION):
     """List the clips in the archive."""
     conditions = _parse_where(where) + ([("format", format)] if format else [])
-    if sort is None and motif is None:
+    if motif is None:
         from bmsdb.listing import list_clips   # the quick path: no SQLAlchemy when it can
         rows = list_clips(store_of(ctx), conditions)
-    elif sort is None:
+    else:
         from bmsdb.listing import list_clips_with_motif   # likewise
         rows = list_clips_with_motif(store_of(ctx), motif, conditions)
-    else:
-        rows = _listed_with_analysis(ctx, conditions, motif, sort)
+    if sort is not None:
+        with _open(ctx) as archive:
+            rows = _by_symmetry(archive, rows, sort)
     if json:
         print_json(rows)
         return
@@ -112,22 +113,6 @@ def ls(ctx: typer.Context,
                   "duration_s": r["duration_s"],
                   **({"symmetry": r["symmetry"]} if sort else {}),
                   "description": r["metadata"].get("description")} for r in rows])
-
-
-def _listed_with_analysis(ctx, conditions, motif: str | None, sort: str | None) -> list[dict]:
-    """The listing with each clip's symmetry (``--sort``) or motif segments (``--motif``)."""
-    with _open(ctx) as archive:
-        rows = archive.list_clips(conditions)
-        if sort is not None:
-            rows = _by_symmetry(archive, rows, sort)
-        if motif is not None:
-            from bmsdb.retrieval import clips_with_motif
-            having = {r["clip"]: r for r in clips_with_motif(archive, motif)}
-            rows = [dict(r, motif=motif, motif_segments=having[r["name"]]["segments"],
-                         motif_count=having[r["name"]]["count"],
-                         motif_best_score=having[r["name"]]["best_score"])
-                    for r in rows if r["name"] in having]
-    return rows
 
 
 def _by_symmetry(archive, rows: list[dict], sort: str) -> list[dict]:
